@@ -1,0 +1,51 @@
+"""MJX versions of HIDIO's four sparse-reward tasks: `envs_mjx.make(name, **overrides)`.
+
+Names: reacher, pusher, goal_task (or goaltask), kick_ball (or kickball). Overrides are fields of the task's
+config dataclass (`envs_mjx.config_class(name)`); an unknown name or field raises ValueError listing the valid ones.
+"""
+
+from __future__ import annotations
+
+import os
+
+# MJX on the CPU: XLA's fusion emitters made deep kinematic chains (the 7-link arm) about 1000x slower.
+# The flag must be in place before jax creates its CPU backend, so it is set on import, ahead of jax.
+_CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+if _CPU_FLAG.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _CPU_FLAG).strip()
+
+from envs_mjx.base import MjxEnv, TaskConfig, replace_config  # noqa: E402
+from envs_mjx.goal_task import GoalTask  # noqa: E402
+from envs_mjx.kick_ball import KickBall  # noqa: E402
+from envs_mjx.pusher import Pusher  # noqa: E402
+from envs_mjx.reacher import Reacher  # noqa: E402
+from envs_mjx.wrappers import AutoResetBatchEnv  # noqa: E402
+
+REGISTRY: dict[str, type[MjxEnv]] = {
+    "reacher": Reacher,
+    "pusher": Pusher,
+    "goal_task": GoalTask,
+    "kick_ball": KickBall,
+}
+ALIASES = {"goaltask": "goal_task", "kickball": "kick_ball"}
+NAMES = tuple(REGISTRY)
+
+
+def canonical_name(name: str) -> str:
+    key = ALIASES.get(name.lower(), name.lower())
+    if key not in REGISTRY:
+        raise ValueError(f"unknown env {name!r}; valid: {sorted(REGISTRY)} (aliases: {sorted(ALIASES)})")
+    return key
+
+
+def config_class(name: str) -> type[TaskConfig]:
+    return REGISTRY[canonical_name(name)].config_cls
+
+
+def make(name: str, **overrides) -> MjxEnv:
+    """The task `name` with its paper defaults, changed by `overrides` (fields of its config)."""
+    cls = REGISTRY[canonical_name(name)]
+    return cls(replace_config(cls.config_cls(), overrides))
+
+
+__all__ = ["AutoResetBatchEnv", "MjxEnv", "NAMES", "TaskConfig", "canonical_name", "config_class", "make"]

@@ -1,0 +1,84 @@
+<!-- 7-DoF PR2 arm with a scoop pushing a puck to a fixed goal (the "pusher" task of Chua et al. 2018, for MJX).
+     Geometry follows ../../shared/spec/ENVS.md. Only the three scoop capsules and the puck collide, through three
+     explicit contact pairs: MJX evaluates every candidate pair on every step, so nothing else is a candidate.
+     The puck is a capsule (MJX has no cylinder-capsule fast path) with a real mass, unlike the original's near-zero
+     density, which lets the arm pass through it under MuJoCo 3. -->
+<mujoco model="pusher7dof">
+  <compiler angle="radian" inertiafromgeom="true" autolimits="true"/>
+  <option timestep="0.01" gravity="0 0 0" integrator="Euler" iterations="2" ls_iterations="4">
+    <flag eulerdamp="disable"/>
+  </option>
+  <default>
+    <joint armature="0.04" damping="1" limited="true"/>
+    <geom contype="0" conaffinity="0" density="300" friction="0 0 0" rgba="0.7 0.7 0.7 1"/>
+    <motor ctrlrange="-1 1" ctrllimited="true" gear="2"/>
+  </default>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <worldbody>
+    <light diffuse=".6 .6 .6" pos="0 0 3" dir="0 0 -1"/>
+    <camera name="overview" pos="0.45 -1.9 0.9" xyaxes="1 0 0 0 0.5 0.866"/>
+    <geom name="table" type="plane" pos="0 0.5 -0.325" size="1 1 0.1" rgba="0.8 0.9 0.8 1"/>
+    <body name="r_shoulder_pan_link" pos="0 -0.6 0">
+      <geom name="e1" type="sphere" pos="-0.06 0.05 0.2" size="0.05" rgba="0.6 0.6 0.6 1"/>
+      <geom name="e2" type="sphere" pos="0.06 0.05 0.2" size="0.05" rgba="0.6 0.6 0.6 1"/>
+      <geom name="sp" type="capsule" fromto="0 0 -0.4 0 0 0.2" size="0.1"/>
+      <joint name="r_shoulder_pan_joint" type="hinge" axis="0 0 1" range="-2.2854 2.0" damping="1.0"/>
+      <body name="r_shoulder_lift_link" pos="0.1 0 0">
+        <geom name="sl" type="capsule" fromto="0 -0.1 0 0 0.1 0" size="0.1"/>
+        <joint name="r_shoulder_lift_joint" type="hinge" axis="0 1 0" range="-0.5236 1.3963" damping="1.0"/>
+        <body name="r_upper_arm_roll_link">
+          <geom name="uar" type="capsule" fromto="-0.1 0 0 0.1 0 0" size="0.02"/>
+          <joint name="r_upper_arm_roll_joint" type="hinge" axis="1 0 0" range="-1.5 1.7" damping="0.1"/>
+          <body name="r_upper_arm_link">
+            <geom name="ua" type="capsule" fromto="0 0 0 0.4 0 0" size="0.06"/>
+            <body name="r_elbow_flex_link" pos="0.4 0 0">
+              <geom name="ef" type="capsule" fromto="0 -0.02 0 0 0.02 0" size="0.06"/>
+              <joint name="r_elbow_flex_joint" type="hinge" axis="0 1 0" range="-2.3213 0" damping="0.1"/>
+              <body name="r_forearm_roll_link">
+                <geom name="fr" type="capsule" fromto="-0.1 0 0 0.1 0 0" size="0.02"/>
+                <joint name="r_forearm_roll_joint" type="hinge" axis="1 0 0" range="-1.5 1.5" damping="0.1"/>
+                <body name="r_forearm_link">
+                  <geom name="fa" type="capsule" fromto="0 0 0 0.291 0 0" size="0.05"/>
+                  <body name="r_wrist_flex_link" pos="0.321 0 0">
+                    <geom name="wf" type="capsule" fromto="0 -0.02 0 0 0.02 0" size="0.01"/>
+                    <joint name="r_wrist_flex_joint" type="hinge" axis="0 1 0" range="-1.094 0" damping="0.1"/>
+                    <body name="r_wrist_roll_link">
+                      <joint name="r_wrist_roll_joint" type="hinge" axis="1 0 0" range="-1.5 1.5" damping="0.1"/>
+                      <site name="tips" pos="0.1 0 0" size="0.01" rgba="0.2 0.2 1 1"/>
+                      <site name="scoop" pos="0 0 0" size="0.01" rgba="0.2 0.2 1 1"/>
+                      <geom name="scoop_back" type="capsule" fromto="0 -0.1 0 0 0.1 0" size="0.02" rgba="0.3 0.3 0.9 1"/>
+                      <geom name="scoop_left" type="capsule" fromto="0 -0.1 0 0.1 -0.1 0" size="0.02" rgba="0.3 0.3 0.9 1"/>
+                      <geom name="scoop_right" type="capsule" fromto="0 0.1 0 0.1 0.1 0" size="0.02" rgba="0.3 0.3 0.9 1"/>
+                    </body>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+    <body name="object" pos="0 0 -0.275">
+      <joint name="obj_slidex" type="slide" axis="1 0 0" damping="0.5" limited="false"/>
+      <joint name="obj_slidey" type="slide" axis="0 1 0" damping="0.5" limited="false"/>
+      <geom name="puck" type="capsule" fromto="0 0 -0.05 0 0 0.05" size="0.05" mass="0.1" rgba="1 1 1 1"/>
+    </body>
+    <body name="goal" mocap="true" pos="0.45 -0.05 -0.323">
+      <geom name="goal" type="cylinder" size="0.08 0.001" rgba="1 0.2 0.2 1"/>
+    </body>
+  </worldbody>
+  <contact>
+    <pair geom1="scoop_back" geom2="puck" condim="3" friction="0.5 0.5 0.005 0.0001 0.0001"/>
+    <pair geom1="scoop_left" geom2="puck" condim="3" friction="0.5 0.5 0.005 0.0001 0.0001"/>
+    <pair geom1="scoop_right" geom2="puck" condim="3" friction="0.5 0.5 0.005 0.0001 0.0001"/>
+  </contact>
+  <actuator>
+    <motor name="shoulder_pan" joint="r_shoulder_pan_joint"/>
+    <motor name="shoulder_lift" joint="r_shoulder_lift_joint"/>
+    <motor name="upper_arm_roll" joint="r_upper_arm_roll_joint"/>
+    <motor name="elbow_flex" joint="r_elbow_flex_joint"/>
+    <motor name="forearm_roll" joint="r_forearm_roll_joint"/>
+    <motor name="wrist_flex" joint="r_wrist_flex_joint"/>
+    <motor name="wrist_roll" joint="r_wrist_roll_joint"/>
+  </actuator>
+</mujoco>

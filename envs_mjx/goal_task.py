@@ -1,0 +1,79 @@
+"""GoalTask: drive to a goal among 5 distractors; egocentric observations (ENVS.md, paper Section 4).
+
+Success: within `success_radius` of the goal with the goal within 45 degrees of the heading: +1, episode ends.
+Failure: farther than the initial goal distance + `failure_margin`: -1, episode ends. The paper's "too far"
+is measured from the goal's initial distance (the reference code used the last distractor's; HIDIO.md s10).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+from brax.envs.base import State
+
+from envs_mjx.diff_drive import DiffDriveConfig, DiffDriveTask, place_objects, polar_sampler, rotate_to_body
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalTaskConfig(DiffDriveConfig):
+    episode_length: int = 100
+    num_distractors: int = 5
+    placement_radius: float = 8.0
+    success_radius: float = 0.5
+    success_cos: float = 0.707  # the goal within 45 degrees of the heading
+    failure_margin: float = 2.0
+
+    def validate(self) -> None:
+        super().validate()
+        if self.num_distractors != 5:
+            raise ValueError(f"goal_task's model has 5 distractors, got num_distractors={self.num_distractors}")
+
+
+class GoalTask(DiffDriveTask):
+    xml_name = "goal_task.xml"
+    config_cls = GoalTaskConfig
+    task_metrics = ("reward_goal", "reward_action", "reward_distractor", "distance")
+    distractor_bodies = tuple(f"distractor{i}" for i in range(5))
+    _obs_size = 18
+
+    def __init__(self, config: GoalTaskConfig | None = None):
+        super().__init__(config)
+        self._goal = self.mocap_id("goal")
+
+    def _reset_task(self, rng):
+        c = self.config
+        agent = jnp.zeros((1, 2), jnp.float32)
+        xy = place_objects(rng, 1 + c.num_distractors, polar_sampler(c.placement_radius, agent[0]), agent, c)
+        mocap = self._init_data.mocap_pos
+        mocap = mocap.at[self._goal, :2].set(xy[0]).at[self._distractors, :2].set(xy[1:])
+        info = {"init_distance": jnp.linalg.norm(xy[0]), "wheel_angle": jnp.zeros(2), "wheel_speed": jnp.zeros(2)}
+        return jnp.zeros(3, jnp.float32), jnp.zeros(3, jnp.float32), mocap, info
+
+    def goal_xy(self, data):
+        return data.mocap_pos[self._goal, :2]
+
+    def _observe(self, data, info):
+        xy, yaw = self.robot_pose(data)
+        v_body = rotate_to_body(data.qvel[:2], yaw)
+        objects = jnp.concatenate([self.goal_xy(data)[None], self.distractor_xy(data)], axis=0)
+        rel = rotate_to_body(objects - xy, yaw)
+        zero = jnp.zeros(1)
+        omega = jnp.stack([0.0, 0.0, data.qvel[2]])
+        return jnp.concatenate([v_body, zero, omega, rel.reshape(-1)]).astype(jnp.float32)
+
+    def _task_step(self, state: State, data, action):
+        c = self.config
+        xy, yaw = self.robot_pose(data)
+        to_goal = self.goal_xy(data) - xy
+        dist = jnp.linalg.norm(to_goal)
+        heading = jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
+        facing = jnp.dot(heading, to_goal) / jnp.maximum(dist, 1e-6) > c.success_cos
+        success = (dist < c.success_radius) & facing
+        failure = (dist > state.info["init_distance"] + c.failure_margin) & ~success
+        goal_term = success.astype(jnp.float32) - failure.astype(jnp.float32)
+        terms = {"reward_goal": goal_term, **self.penalties(data, action), "distance": dist}
+        reward = goal_term + terms["reward_action"] + terms["reward_distractor"]
+        info = self.advance_wheels(state.info, action)
+        done = (success | failure).astype(jnp.float32)
+        return self._observe(data, info), reward, done, success.astype(jnp.float32), terms, info

@@ -1,0 +1,89 @@
+"""Env throughput: env steps/s of each task through AutoResetBatchEnv, jit(scan(step)) with random actions.
+
+    python -m experiments.bench.envs [--tasks reacher,pusher] [--batches 1,256,4096] [--steps 200]
+
+CPU default batches 1, 256, 4096; GPU 1024 ... 16384. Writes experiments/results/envs_{cpu,gpu}.json
+({"card": ..., "<task>": {"<batch>": env_steps_per_s}}) and envs_{cpu,gpu}_detail.json (compile times,
+physics steps/s, settings), then prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+
+import envs_mjx
+from experiments.bench.common import device_name, on_gpu, stamp, write_json
+
+
+def measure(name: str, batch: int, steps: int) -> dict:
+    env = envs_mjx.make(name)
+    benv = envs_mjx.AutoResetBatchEnv(env, batch)
+
+    def roll(state, key):
+        def body(s, k):
+            a = jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
+            s = benv.step(s, a)
+            return s, s.reward.mean()
+
+        return jax.lax.scan(body, state, jax.random.split(key, steps))
+
+    state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
+    t0 = time.perf_counter()
+    fn = jax.jit(roll, donate_argnums=0).lower(state, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    state, r = fn(state, jax.random.PRNGKey(1))  # warm-up: first-call overheads stay out of the figure
+    jax.block_until_ready(r)
+    t0 = time.perf_counter()
+    state, r = fn(state, jax.random.PRNGKey(2))
+    jax.block_until_ready(r)
+    wall = time.perf_counter() - t0
+    sps = batch * steps / wall
+    return {
+        "env_steps_per_s": sps,
+        "physics_steps_per_s": sps * env.config.n_substeps,
+        "compile_s": compile_s,
+        "wall_s": wall,
+        "steps": steps,
+        "substeps": env.config.n_substeps,
+        "timestep": env.config.timestep,
+        "integrator": env.config.integrator,
+        "iterations": env.config.iterations,
+        "ls_iterations": env.config.ls_iterations,
+    }
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tasks", default=",".join(envs_mjx.NAMES))
+    p.add_argument("--batches", default=None, help="comma-separated; default by platform")
+    p.add_argument("--steps", type=int, default=200, help="env steps per measured call (2 arm episodes)")
+    args = p.parse_args(argv)
+    gpu = on_gpu()
+    batches = [int(b) for b in (args.batches or ("1024,4096,8192,16384" if gpu else "1,256,4096")).split(",")]
+    tasks = [envs_mjx.canonical_name(t) for t in args.tasks.split(",")]
+    card = device_name()
+    headline, detail = {"card": card}, {"card": card, **stamp(), "command": "make bench-envs", "results": {}}
+    rows = []
+    for task in tasks:
+        headline[task], detail["results"][task] = {}, {}
+        for b in batches:
+            r = measure(task, b, args.steps)
+            headline[task][str(b)] = round(r["env_steps_per_s"])
+            detail["results"][task][str(b)] = r
+            rows.append((task, b, r["env_steps_per_s"], r["physics_steps_per_s"], r["compile_s"]))
+            print(f"{task:10s} batch {b:6d}: {r['env_steps_per_s']:12,.0f} env steps/s  compile {r['compile_s']:.1f}s",
+                  flush=True)
+    tag = "gpu" if gpu else "cpu"
+    write_json(f"envs_{tag}.json", headline)
+    write_json(f"envs_{tag}_detail.json", detail)
+    print(f"\nEnv throughput on {card} (random actions, autoreset, {args.steps} steps per call)")
+    print(f"{'task':10s} {'batch':>7s} {'env steps/s':>14s} {'physics steps/s':>16s} {'compile s':>10s}")
+    for task, b, sps, pps, c in rows:
+        print(f"{task:10s} {b:7d} {sps:14,.0f} {pps:16,.0f} {c:10.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,28 @@
+"""Shared, session-scoped compiled functions: MJX compiles slowly on 2 cores, so each env's rollout is compiled
+once and reused by every test that needs it."""
+
+import os
+
+# Before jax is imported anywhere: MJX on the CPU needs XLA's fusion emitters off (see envs_mjx/__init__.py).
+if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+
+def _has_gpu() -> bool:
+    try:
+        return any(d.platform == "gpu" for d in jax.devices())
+    except RuntimeError:
+        return False
+
+
+def pytest_collection_modifyitems(config, items):
+    skip_gpu = pytest.mark.skip(reason="needs a GPU; none present (run through the device machine)")
+    skip_slow = pytest.mark.skip(reason="long run; set RUN_SLOW=1 to include it")
+    for item in items:
+        if "gpu" in item.keywords and not _has_gpu():
+            item.add_marker(skip_gpu)
+        if "slow" in item.keywords and os.environ.get("RUN_SLOW") != "1":
+            item.add_marker(skip_slow)

@@ -1,0 +1,135 @@
+"""The four MJX tasks through the batch wrapper: shapes, determinism, resets, success, robustness."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs_mjx
+from tests.rollouts import N_ENVS, rollout, steps_for
+
+SIZES = {"reacher": (17, 7), "pusher": (20, 7), "goal_task": (18, 2), "kick_ball": (30, 2)}
+HORIZON = {"reacher": 100, "pusher": 100, "goal_task": 100, "kick_ball": 200}
+# Scripted controllers' success rates over 16 envs x 2 episodes; each measured well above its bar
+# (reacher 1.0, pusher 0.78, goal_task 1.0, kick_ball 0.81 over 32 episodes when written).
+SCRIPTED_MIN = {"reacher": 0.9, "pusher": 0.6, "goal_task": 0.9, "kick_ball": 0.6}
+
+
+def episode_success(traj) -> np.ndarray:
+    """Success of each finished episode: metrics['success'] on the step that ended it."""
+    done = np.asarray(traj["done"]) > 0
+    return np.asarray(traj["success"])[done]
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_sizes_and_horizon(name):
+    env = envs_mjx.make(name)
+    assert (env.observation_size, env.action_size) == SIZES[name]
+    assert env.episode_length == HORIZON[name]
+
+
+def test_aliases_and_overrides():
+    assert isinstance(envs_mjx.make("goaltask"), envs_mjx.GoalTask)
+    assert isinstance(envs_mjx.make("KickBall"), envs_mjx.KickBall)
+    assert envs_mjx.make("reacher", goal_std=0.05).config.goal_std == 0.05
+
+
+def test_bad_names_and_overrides_are_refused():
+    with pytest.raises(ValueError, match=r"unknown env 'walker'.*kick_ball.*pusher.*reacher"):
+        envs_mjx.make("walker")
+    with pytest.raises(ValueError, match=r"unknown override\(s\) \['goal_sdt'\].*goal_std"):
+        envs_mjx.make("reacher", goal_sdt=0.1)
+    with pytest.raises(ValueError, match="n_substeps must be >= 1, got 0"):
+        envs_mjx.make("pusher", n_substeps=0)
+    with pytest.raises(ValueError, match=r"unknown integrator 'verlet'.*euler"):
+        envs_mjx.make("pusher", integrator="verlet")
+    with pytest.raises(ValueError, match="num_envs must be >= 1"):
+        envs_mjx.AutoResetBatchEnv(envs_mjx.make("reacher"), 0)
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_shapes_dtypes_and_determinism(name):
+    env = envs_mjx.make(name)
+    key = jax.random.PRNGKey(3)
+    acts = jax.random.uniform(key, (steps_for(env), N_ENVS, env.action_size), minval=-1, maxval=1)
+    s0, s1, traj = rollout(name, key, acts)
+    obs_dim, _ = SIZES[name]
+    assert s0.obs.shape == (N_ENVS, obs_dim) and s0.obs.dtype == jnp.float32
+    assert traj["obs"].shape == (steps_for(env), N_ENVS, obs_dim) and traj["obs"].dtype == jnp.float32
+    assert traj["reward"].dtype == jnp.float32 and traj["done"].dtype == jnp.float32
+    # Same key, same actions: the same trajectory, bit for bit.
+    _, _, again = rollout(name, key, acts)
+    np.testing.assert_array_equal(np.asarray(traj["obs"]), np.asarray(again["obs"]))
+    # Another key: other initial states.
+    s0b, _, _ = rollout(name, jax.random.PRNGKey(4), acts)
+    assert not np.allclose(np.asarray(s0.obs), np.asarray(s0b.obs))
+
+
+def _task_layout(name, traj):
+    """What is drawn at reset, per step and env: reacher's goal, pusher's puck, the diff-drive tasks' objects."""
+    if name == "reacher":
+        return np.asarray(traj["obs"])[..., 7:10]
+    if name == "pusher":
+        return np.asarray(traj["obs"])[..., 17:19]
+    if name == "goal_task":
+        return np.asarray(traj["mocap_pos"])[..., :2].reshape(*traj["mocap_pos"].shape[:2], -1)
+    return np.asarray(traj["qpos"])[..., 3:5]  # kick_ball: the ball
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_truncation_termination_final_obs_and_fresh_episodes(name):
+    env = envs_mjx.make(name)
+    _, _, traj = rollout(name, jax.random.PRNGKey(5), scripted=False)  # zero actions
+    term, trunc, done = (np.asarray(traj[k]) for k in ("termination", "truncation", "done"))
+    np.testing.assert_array_equal(done, np.maximum(term, trunc))
+    assert not np.any((term > 0) & (trunc > 0))
+    t = env.episode_length
+    if name in ("reacher", "pusher"):  # no early end: a time limit every episode_length steps
+        assert term.sum() == 0
+        assert np.all(trunc[t - 1] == 1) and np.all(trunc[2 * t - 1] == 1)
+        assert trunc.sum() == 2 * N_ENVS
+    # On an ending step, obs is the next episode's first observation and final_obs the true last one.
+    obs, final = np.asarray(traj["obs"]), np.asarray(traj["final_obs"])
+    ended = done > 0
+    assert ended.any()
+    assert not np.allclose(obs[ended], final[ended])
+    np.testing.assert_array_equal(obs[~ended], final[~ended])
+    # Every slot draws a fresh episode at each reset, never the cached first one.
+    layout = _task_layout(name, traj)
+    for i in range(N_ENVS):
+        ends = np.flatnonzero(ended[:, i])
+        assert len(ends) >= 1
+        first, second = layout[ends[0], i], layout[ends[0] + 1, i]  # step ends[0] holds the reset state
+        before = layout[max(ends[0] - 1, 0), i] if name != "goal_task" else layout[0, i]
+        assert not np.allclose(first, before), f"slot {i} replayed its first episode"
+        np.testing.assert_allclose(first, second, atol=1e-5)  # the new layout then holds
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_scripted_controller_succeeds_and_zero_actions_do_not(name):
+    _, _, traj = rollout(name, jax.random.PRNGKey(6), scripted=True)
+    rate = episode_success(traj).mean()
+    assert rate >= SCRIPTED_MIN[name], f"{name}: scripted success {rate:.2f} < {SCRIPTED_MIN[name]}"
+    _, _, idle = rollout(name, jax.random.PRNGKey(6), scripted=False)
+    idle_rate = episode_success(idle).mean()
+    # The pusher's puck starts about 0.29 m from the goal, 0.25 is success: a few starts are inside already.
+    assert idle_rate <= (0.15 if name == "pusher" else 0.0), f"{name}: zero actions succeed {idle_rate:.2f}"
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_extreme_and_nonfinite_actions_never_reach_the_physics(name):
+    env = envs_mjx.make(name)
+    t = steps_for(env)
+    key = jax.random.PRNGKey(7)
+    acts = np.array(jax.random.uniform(key, (t, N_ENVS, env.action_size), minval=-1, maxval=1))
+    acts[::7, 0] = 1e9
+    acts[::5, 1] = -1e9
+    acts[::3, 2, 0] = np.nan
+    acts[1::3, 3, -1] = np.inf
+    acts[:, 4] = np.where(np.arange(t)[:, None] % 2, 1.0, -1.0)  # bang-bang at full scale
+    _, final, traj = rollout(name, key, jnp.asarray(acts))
+    for k in ("obs", "reward", "final_obs", "qpos"):
+        assert np.all(np.isfinite(np.asarray(traj[k]))), k
+    bad = ~np.all(np.isfinite(acts), axis=-1)
+    np.testing.assert_array_equal(np.asarray(traj["nonfinite_action"]) > 0, bad)
+    assert np.asarray(traj["nonfinite_physics"]).sum() == 0
