@@ -30,8 +30,14 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q -rs
 
+# The trainer lands with the SAC loop (issue #3) and the HIDIO agent (issue #4); until then this says so.
 train: $(STAMP)
-	$(BIN)/python -m hidio_jax.train --env $(ENV) --algo $(ALGO) --seed $(SEED) $(if $(STEPS),--steps $(STEPS))
+	@if [ -f hidio_jax/train.py ]; then \
+	  $(BIN)/python -m hidio_jax.train --env $(ENV) --algo $(ALGO) --seed $(SEED) $(if $(STEPS),--steps $(STEPS)); \
+	else \
+	  echo "make train: the trainer is not built yet (issues #3 SAC loop, #4 HIDIO agent)." >&2; \
+	  echo "What runs today: make render ENV=$(ENV), make bench-envs, make agreement, make test." >&2; exit 2; \
+	fi
 
 render: $(STAMP)
 	$(BIN)/python -m envs_mjx.render --env $(ENV) --frames $(FRAMES) --seed $(SEED) $(if $(OUT),--out $(OUT))

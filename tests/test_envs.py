@@ -133,3 +133,26 @@ def test_extreme_and_nonfinite_actions_never_reach_the_physics(name):
     bad = ~np.all(np.isfinite(acts), axis=-1)
     np.testing.assert_array_equal(np.asarray(traj["nonfinite_action"]) > 0, bad)
     assert np.asarray(traj["nonfinite_physics"]).sum() == 0
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
+    """Slot 0 of the shared rollout replayed in C MuJoCo under ORIGINAL_PHYSICS: the drift stays small over the
+    first 10 control steps (the full-episode figures are in BENCHMARKS.md, from experiments/bench)."""
+    from envs_mjx.base import load_model, replace_config
+    from experiments.bench.physics_agreement import c_rollout, quantities
+
+    env = envs_mjx.make(name)
+    key = jax.random.PRNGKey(8)
+    acts = np.repeat(np.asarray(jax.random.uniform(key, (steps_for(env) // 5 + 1, N_ENVS, env.action_size),
+                                                   minval=-1, maxval=1)), 5, axis=0)[: steps_for(env)]
+    s0, _, traj = rollout(name, key, jnp.asarray(acts))
+    data0 = jax.tree_util.tree_map(lambda x: x[0], s0.pipeline_state)
+    orig = replace_config(env.config, env.ORIGINAL_PHYSICS)
+    ctrls = np.stack([np.asarray(env._ctrl(jnp.asarray(a))) for a in acts[:10, 0]])
+    q_ref = c_rollout(load_model(env.xml_name, orig), orig.n_substeps, data0, ctrls)
+    ours, ref = quantities(name, np.asarray(traj["qpos"])[:10, 0]), quantities(name, q_ref)
+    bound = {"arm_joints_rad": 0.05, "puck_xy_m": 0.02, "robot_xy_m": 0.05, "robot_yaw_rad": 0.05, "ball_xy_m": 0.05}
+    for k in ref:
+        err = float(np.max(np.abs(ours[k] - ref[k])))
+        assert err < bound[k], f"{name} {k}: drift {err:.4f} over 10 steps"

@@ -76,9 +76,10 @@ def main(argv=None):
             rows.append((task, b, r["env_steps_per_s"], r["physics_steps_per_s"], r["compile_s"]))
             print(f"{task:10s} batch {b:6d}: {r['env_steps_per_s']:12,.0f} env steps/s  compile {r['compile_s']:.1f}s",
                   flush=True)
-    tag = "gpu" if gpu else "cpu"
-    write_json(f"envs_{tag}.json", headline)
-    write_json(f"envs_{tag}_detail.json", detail)
+            # Written after every measurement, so a run cut short still leaves what it measured.
+            tag = "gpu" if gpu else "cpu"
+            write_json(f"envs_{tag}.json", headline)
+            write_json(f"envs_{tag}_detail.json", detail)
     print(f"\nEnv throughput on {card} (random actions, autoreset, {args.steps} steps per call)")
     print(f"{'task':10s} {'batch':>7s} {'env steps/s':>14s} {'physics steps/s':>16s} {'compile s':>10s}")
     for task, b, sps, pps, c in rows:

@@ -1,0 +1,111 @@
+"""Reward terms, success and termination at hand-placed states (no rollout: the task functions alone)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs_mjx
+
+
+def _reset(env, seed=0):
+    return jax.jit(env.reset)(jax.random.PRNGKey(seed))
+
+
+def _task(env, state, data, action):
+    obs, reward, done, success, terms, _ = env._task_step(state, data, jnp.asarray(action, jnp.float32))
+    return float(reward), float(done), float(success), {k: float(v) for k, v in terms.items()}
+
+
+@pytest.fixture(scope="module")
+def reacher():
+    env = envs_mjx.make("reacher")
+    return env, _reset(env)
+
+
+def test_reacher_radius_and_torque_penalty(reacher):
+    env, s = reacher
+    data = s.pipeline_state
+    ee = data.site_xpos[env._ee]
+    for offset, inside in ((0.24, True), (0.26, False)):
+        d = data.replace(mocap_pos=data.mocap_pos.at[env._goal].set(ee + jnp.array([0.0, offset, 0.0])))
+        r, done, succ, terms = _task(env, s, d, np.zeros(7))
+        assert (succ, r, done) == ((1.0, 1.0, 0.0) if inside else (0.0, 0.0, 0.0))
+    a = np.full(7, 0.5)
+    _, _, _, terms = _task(env, s, data, a)
+    assert terms["reward_action"] == pytest.approx(-1e-4 * np.sum((20 * a) ** 2), rel=1e-5)  # -0.07
+
+
+def test_pusher_radius_is_3d():
+    base = envs_mjx.make("pusher")
+    s = _reset(base)
+    puck = np.asarray(base.puck_pos(s.pipeline_state))
+    for offset, inside in (((0.0, 0.0, 0.24), True), ((0.2, 0.0, 0.2), False)):
+        env = envs_mjx.make("pusher", goal=tuple(float(x) for x in puck + np.array(offset)))
+        r, _, succ, terms = _task(env, s, s.pipeline_state, np.ones(7))
+        assert succ == float(inside)
+        assert terms["reward_action"] == pytest.approx(-1e-3 * 7 * 4, rel=1e-5)
+        assert r == pytest.approx(float(inside) - 0.028, abs=1e-6)
+
+
+def _goal_task_state(env, goal_xy, distractors=((4.0, 4.0),) * 5, init_distance=None):
+    s = _reset(env)
+    data = s.pipeline_state
+    mocap = data.mocap_pos.at[env._goal, :2].set(jnp.asarray(goal_xy, jnp.float32))
+    mocap = mocap.at[env._distractors, :2].set(jnp.asarray(distractors, jnp.float32))
+    info = dict(s.info)
+    info["init_distance"] = jnp.float32(np.linalg.norm(goal_xy) if init_distance is None else init_distance)
+    return s.replace(info=info), data.replace(mocap_pos=mocap)
+
+
+def test_goal_task_success_needs_distance_and_heading():
+    env = envs_mjx.make("goal_task")
+    zero = np.zeros(2)
+    # The robot is at the origin facing +x.
+    for goal, expect in (((0.45, 0.0), 1.0), ((0.3, 0.25), 1.0), ((0.0, 0.45), 0.0), ((-0.45, 0.0), 0.0),
+                         ((0.55, 0.0), 0.0)):
+        s, d = _goal_task_state(env, goal)
+        r, done, succ, _ = _task(env, s, d, zero)
+        assert (succ, done, r) == (expect, expect, expect), goal
+
+
+def test_goal_task_failure_distractor_and_action_penalties():
+    env = envs_mjx.make("goal_task")
+    s, d = _goal_task_state(env, (3.0, 0.0), init_distance=0.9)  # 3.0 > 0.9 + 2: too far
+    r, done, succ, terms = _task(env, s, d, np.zeros(2))
+    assert (r, done, succ) == (-1.0, 1.0, 0.0)
+    near = ((0.3, 0.0), (0.0, -0.45), (4.0, 4.0), (4.0, -4.0), (-4.0, 4.0))  # two within 0.5 m
+    s, d = _goal_task_state(env, (3.0, 0.0), distractors=near)
+    r, done, _, terms = _task(env, s, d, np.array([1.0, -0.5]))
+    assert terms["reward_distractor"] == pytest.approx(-1.0)
+    assert terms["reward_action"] == pytest.approx(-0.01 * 1.25)
+    assert (r, done) == (pytest.approx(-1.0125), 0.0)
+    off = envs_mjx.make("goal_task", distractor_radius=0.0)
+    assert _task(off, s, d, np.zeros(2))[3]["reward_distractor"] == 0.0
+
+
+def test_kick_ball_success_inside_gate_only():
+    env = envs_mjx.make("kick_ball")
+    s = _reset(env)
+    for xy, expect in (((-5.1, 0.5), 1.0), ((-5.1, -0.99), 1.0), ((-4.9, 0.0), 0.0), ((-5.1, 1.2), 0.0)):
+        d = s.pipeline_state.replace(qpos=s.pipeline_state.qpos.at[3:5].set(jnp.asarray(xy, jnp.float32)))
+        r, done, succ, _ = _task(env, s, d, np.zeros(2))
+        assert (succ, done) == (expect, expect), xy
+    assert float(s.obs[6]) == -5.0 and float(s.obs[7]) == 0.0  # the gate's position is observed
+
+
+@pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
+def test_placement_respects_arena_and_separation(name):
+    env = envs_mjx.make(name)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), 256))
+    mocap = np.asarray(states.pipeline_state.mocap_pos)[..., :2]
+    if name == "goal_task":
+        objects = mocap[:, [env._goal, *np.asarray(env._distractors)]]
+    else:
+        ball = np.asarray(states.pipeline_state.qpos)[:, None, 3:5]
+        objects = np.concatenate([ball, mocap[:, np.asarray(env._distractors)]], axis=1)
+        assert np.all(np.abs(ball) <= 1.0)
+    assert np.all(np.abs(objects) <= 5.0)
+    pts = np.concatenate([np.zeros((256, 1, 2)), objects], axis=1)  # the agent at the origin
+    gaps = np.linalg.norm(pts[:, :, None] - pts[:, None, :], axis=-1) + np.eye(pts.shape[1]) * 99
+    assert gaps.min() >= 0.5 - 1e-6
