@@ -100,7 +100,7 @@ def test_truncation_termination_final_obs_and_fresh_episodes(name):
         ends = np.flatnonzero(ended[:, i])
         assert len(ends) >= 1
         first, second = layout[ends[0], i], layout[ends[0] + 1, i]  # step ends[0] holds the reset state
-        before = layout[max(ends[0] - 1, 0), i] if name != "goal_task" else layout[0, i]
+        before = layout[0, i]  # the first episode's layout (it holds until its end)
         assert not np.allclose(first, before), f"slot {i} replayed its first episode"
         np.testing.assert_allclose(first, second, atol=1e-5)  # the new layout then holds
 

@@ -59,7 +59,7 @@ def ideal_diff_drive(env, actions: np.ndarray) -> np.ndarray:
     x = y = th = 0.0
     out = []
     for a in actions:
-        _, v, w = (float(t) if np.ndim(t) == 0 else t for t in wheel_twist(jnp.asarray(a), env.config))
+        _, v, w = wheel_twist(jnp.asarray(a), env.config)
         v, w, dt = float(v), float(w), env.dt
         if abs(w) > 1e-9:
             x += v / w * (np.sin(th + w * dt) - np.sin(th))
