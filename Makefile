@@ -7,14 +7,24 @@ STAMP := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
 export XLA_FLAGS ?= --xla_cpu_use_fusion_emitters=false
 export PYTHONUNBUFFERED := 1
 
-ENV ?= kick_ball
-ALGO ?= hidio
+# Empty means the trainer's default (kick_ball, hidio, seed 0), or, with RESUME, the run's own value.
+ENV ?=
+ALGO ?=
 STEPS ?=
-SEED ?= 0
+SEED ?=
+RESUME ?=
+RUN ?=
+FEATURE ?=
+K ?=
+SHORTSIGHTED ?=
+NUM_ENVS ?=
+ARGS ?=
+CKPT ?=
+EPISODES ?= 100
 FRAMES ?= 60
 OUT ?=
 
-.PHONY: venv test lint train render bench-envs agreement clean
+.PHONY: venv test lint train eval render bench-envs agreement clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,17 +40,21 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q -rs
 
-# The trainer lands with the SAC loop (issue #3) and the HIDIO agent (issue #4); until then this says so.
+# make train ENV=kickball [ALGO=hidio|sac|sac_actrepeat] [STEPS=] [SEED=] [RUN=] [FEATURE=] [K=] [SHORTSIGHTED=]
+#            [NUM_ENVS=] [ARGS="--set sac.batch_size=512 ..."];  make train RESUME=<run dir> [STEPS=]
 train: $(STAMP)
-	@if [ -f hidio_jax/train.py ]; then \
-	  $(BIN)/python -m hidio_jax.train --env $(ENV) --algo $(ALGO) --seed $(SEED) $(if $(STEPS),--steps $(STEPS)); \
-	else \
-	  echo "make train: the trainer is not built yet (issues #3 SAC loop, #4 HIDIO agent)." >&2; \
-	  echo "What runs today: make render ENV=$(ENV), make bench-envs, make agreement, make test." >&2; exit 2; \
-	fi
+	$(BIN)/python -m hidio_jax.train $(if $(ENV),--env $(ENV)) $(if $(ALGO),--algo $(ALGO)) \
+	  $(if $(SEED),--seed $(SEED)) $(if $(STEPS),--steps $(STEPS)) $(if $(RESUME),--resume $(RESUME)) \
+	  $(if $(RUN),--run $(RUN)) $(if $(FEATURE),--feature $(FEATURE)) $(if $(K),--k $(K)) \
+	  $(if $(SHORTSIGHTED),--shortsighted $(SHORTSIGHTED)) $(if $(NUM_ENVS),--num-envs $(NUM_ENVS)) $(ARGS)
+
+# make eval CKPT=<run dir or step dir> [EPISODES=100] [SEED=0]
+eval: $(STAMP)
+	@test -n "$(CKPT)" || { echo "make eval: set CKPT=<run dir or checkpoint step dir>" >&2; exit 2; }
+	$(BIN)/python -m hidio_jax.eval_checkpoint --ckpt $(CKPT) --episodes $(EPISODES) --seed $(or $(SEED),0)
 
 render: $(STAMP)
-	$(BIN)/python -m envs_mjx.render --env $(ENV) --frames $(FRAMES) --seed $(SEED) $(if $(OUT),--out $(OUT))
+	$(BIN)/python -m envs_mjx.render --env $(or $(ENV),kick_ball) --frames $(FRAMES) --seed $(or $(SEED),0) $(if $(OUT),--out $(OUT))
 
 bench-envs: $(STAMP)
 	$(BIN)/python -m experiments.bench.envs

@@ -7,11 +7,24 @@ config dataclass (`envs_mjx.config_class(name)`); an unknown name or field raise
 from __future__ import annotations
 
 import os
+from importlib import metadata
 
 # MJX on the CPU: XLA's fusion emitters made deep kinematic chains (the 7-link arm) about 1000x slower.
 # The flag must be in place before jax creates its CPU backend, so it is set on import, ahead of jax.
+# jaxlib >= 0.11 no longer knows the flag and aborts on it (seen on the GPU machine's 0.11.2), so it is
+# set only for the jaxlib versions that have it.
 _CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
-if _CPU_FLAG.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+
+
+def _jaxlib_has_cpu_flag() -> bool:
+    try:
+        major, minor = (int(x) for x in metadata.version("jaxlib").split(".")[:2])
+    except (metadata.PackageNotFoundError, ValueError):
+        return False
+    return (major, minor) < (0, 11)
+
+
+if _jaxlib_has_cpu_flag() and _CPU_FLAG.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _CPU_FLAG).strip()
 
 from envs_mjx.base import MjxEnv, TaskConfig, replace_config  # noqa: E402
@@ -19,7 +32,7 @@ from envs_mjx.goal_task import GoalTask  # noqa: E402
 from envs_mjx.kick_ball import KickBall  # noqa: E402
 from envs_mjx.pusher import Pusher  # noqa: E402
 from envs_mjx.reacher import Reacher  # noqa: E402
-from envs_mjx.wrappers import AutoResetBatchEnv  # noqa: E402
+from envs_mjx.wrappers import ActionRepeatBatchEnv, AutoResetBatchEnv  # noqa: E402
 
 REGISTRY: dict[str, type[MjxEnv]] = {
     "reacher": Reacher,
@@ -48,4 +61,7 @@ def make(name: str, **overrides) -> MjxEnv:
     return cls(replace_config(cls.config_cls(), overrides))
 
 
-__all__ = ["AutoResetBatchEnv", "MjxEnv", "NAMES", "TaskConfig", "canonical_name", "config_class", "make"]
+__all__ = [
+    "ActionRepeatBatchEnv", "AutoResetBatchEnv", "MjxEnv", "NAMES", "TaskConfig", "canonical_name", "config_class",
+    "make",
+]

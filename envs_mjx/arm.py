@@ -2,15 +2,28 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from brax.envs.base import State
 
-from envs_mjx.base import MjxEnv
+from envs_mjx.base import MjxEnv, TaskConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmConfig(TaskConfig):
+    success_radius: float = 0.25
+    torque_scale: float = 1.0  # the motors' gear; the action penalty is on the torque
+    action_cost: float = 1e-3
+    # Weight of a dense -distance reward term. 0 is the paper's sparse task; a dense variant (e.g. 1.0) makes a
+    # cheap learning check for flat SAC.
+    distance_reward: float = 0.0
 
 
 class ArmTask(MjxEnv):
-    """Reward 1 while `distance(data) <= success_radius`, minus action_cost * ||torque_scale * a||^2.
+    """Reward 1 while `distance(data) <= success_radius`, minus action_cost * ||torque_scale * a||^2
+    (minus distance_reward * distance, 0 by default).
 
     No early termination: success is the goal condition at the final step, which the evaluator reads off
     `metrics['success']` of the last step of the episode.
@@ -27,4 +40,5 @@ class ArmTask(MjxEnv):
         hit = (dist <= c.success_radius).astype(jnp.float32)
         action_term = -c.action_cost * jnp.sum(jnp.square(c.torque_scale * action))
         terms = {"reward_goal": hit, "reward_action": action_term, "distance": dist}
-        return self._observe(data, state.info), hit + action_term, jnp.zeros(()), hit, terms, state.info
+        reward = hit + action_term - c.distance_reward * dist
+        return self._observe(data, state.info), reward, jnp.zeros(()), hit, terms, state.info

@@ -161,7 +161,9 @@ class MjxEnv(Env):
         obs = jnp.where(finite, obs, state.obs)
         reward = jnp.where(finite, reward, 0.0)
         done = jnp.where(finite, terminated, 1.0)
+        # Keys that wrappers add to metrics (brax's EpisodeWrapper adds 'reward') are kept, as brax envs do.
         metrics = {
+            **state.metrics,
             "success": success,
             "nonfinite_action": bad_action,
             "nonfinite_physics": 1.0 - finite.astype(jnp.float32),

@@ -7,12 +7,11 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from envs_mjx.arm import ArmTask
-from envs_mjx.base import TaskConfig
+from envs_mjx.arm import ArmConfig, ArmTask
 
 
 @dataclasses.dataclass(frozen=True)
-class ReacherConfig(TaskConfig):
+class ReacherConfig(ArmConfig):
     episode_length: int = 100
     timestep: float = 0.01
     n_substeps: int = 2

@@ -69,7 +69,7 @@ class AutoResetBatchEnv(Wrapper):
 
         steps = own["steps"] + 1
         termination = nxt.done
-        truncation = jnp.where((steps >= self.episode_length) & (termination == 0), 1.0, 0.0)
+        truncation = ((steps >= self.episode_length) & (termination == 0)).astype(jnp.float32)
         done = jnp.maximum(termination, truncation)
         ep_return = own["episode_return"] + nxt.reward
         ep_length = own["episode_length"] + 1
@@ -103,3 +103,41 @@ _OWN_KEYS = (
     "key", "steps", "termination", "truncation", "final_obs", "episode_return", "episode_length",
     "final_return", "final_length", "final_success",
 )
+
+
+class ActionRepeatBatchEnv(Wrapper):
+    """Holds each action for `repeat` steps of an `AutoResetBatchEnv`, summing the rewards (SAC + ActRepeat).
+
+    An env whose episode ends inside the repeat is frozen for the rest of it, so the returned state holds that
+    episode's final_obs / termination / truncation and the reset observation of the next one, exactly as a single
+    step would. The time limit stays in env steps. info['env_steps'] counts the steps each env really made.
+    """
+
+    def __init__(self, env: AutoResetBatchEnv, repeat: int):
+        super().__init__(env)
+        if repeat < 1:
+            raise ValueError(f"action repeat must be >= 1, got {repeat}")
+        self.repeat = repeat
+        self.num_envs = env.num_envs
+
+    def reset(self, rng: jax.Array) -> State:
+        state = self.env.reset(rng)
+        return state.replace(info={**state.info, "env_steps": jnp.zeros(self.num_envs, jnp.int32)})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        inner = state.replace(info={k: v for k, v in state.info.items() if k != "env_steps"})
+
+        def body(carry, _):
+            s, reward, ended, steps = carry
+            nxt = self.env.step(s, action)
+            live = ended == 0
+            s = _where(live, nxt, s)
+            reward = reward + jnp.where(live, nxt.reward, 0.0)
+            steps = steps + live.astype(jnp.int32)
+            ended = jnp.where(live, nxt.done, ended)
+            return (s, reward, ended, steps), None
+
+        zeros = jnp.zeros(self.num_envs, jnp.float32)
+        init = (inner, zeros, zeros, jnp.zeros(self.num_envs, jnp.int32))
+        (s, reward, ended, steps), _ = jax.lax.scan(body, init, None, length=self.repeat)
+        return s.replace(reward=reward, done=ended, info={**s.info, "env_steps": steps})

@@ -3,12 +3,12 @@ once and reused by every test that needs it."""
 
 import os
 
-# Before jax is imported anywhere: MJX on the CPU needs XLA's fusion emitters off (see envs_mjx/__init__.py).
-if "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
+import jax
+import pytest
 
-import jax  # noqa: E402
-import pytest  # noqa: E402
+# envs_mjx sets MJX's CPU flag on import, for the jaxlib versions that have it. XLA reads the flag when jax first
+# creates a backend, so this import has to come before any computation, not before `import jax`.
+import envs_mjx  # noqa: F401
 
 
 def _has_gpu() -> bool:

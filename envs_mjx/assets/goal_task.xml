@@ -1,6 +1,7 @@
 <!-- GoalTask: drive the differential-drive robot to a goal among 5 static distractors (paper Section 4).
      The goal and the distractors are mocap bodies, placed at every reset; walls on three sides (none on +x).
-     Only robot-wall and robot-distractor contacts exist, listed as explicit pairs. -->
+     Only robot-wall and robot-distractor contacts exist, listed as explicit pairs, frictionless (condim 1: one
+     constraint row per contact instead of four). -->
 <mujoco model="goal_task">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.025" gravity="0 0 -9.81" integrator="implicitfast" iterations="4" ls_iterations="4">
@@ -31,14 +32,14 @@
     <body name="distractor4" mocap="true" pos="0 -3 0"><geom name="distractor4" class="distractor"/></body>
   </worldbody>
   <contact>
-    <pair geom1="chassis" geom2="wall_back"/>
-    <pair geom1="chassis" geom2="wall_left"/>
-    <pair geom1="chassis" geom2="wall_right"/>
-    <pair geom1="chassis" geom2="distractor0"/>
-    <pair geom1="chassis" geom2="distractor1"/>
-    <pair geom1="chassis" geom2="distractor2"/>
-    <pair geom1="chassis" geom2="distractor3"/>
-    <pair geom1="chassis" geom2="distractor4"/>
+    <pair geom1="chassis" geom2="wall_back" condim="1"/>
+    <pair geom1="chassis" geom2="wall_left" condim="1"/>
+    <pair geom1="chassis" geom2="wall_right" condim="1"/>
+    <pair geom1="chassis" geom2="distractor0" condim="1"/>
+    <pair geom1="chassis" geom2="distractor1" condim="1"/>
+    <pair geom1="chassis" geom2="distractor2" condim="1"/>
+    <pair geom1="chassis" geom2="distractor3" condim="1"/>
+    <pair geom1="chassis" geom2="distractor4" condim="1"/>
   </contact>
   <include file="pioneer_actuators.xml"/>
 </mujoco>

@@ -1,6 +1,9 @@
 <!-- KickBall: push a ball into a gate at x = -5 with the differential-drive robot, among 3 static distractors.
      The gate faces +x: two posts at y = +-1.05, a crossbar at 0.85 m, side and back nets. The crossbar never meets
-     the ball (0.254 m tall) and has no contact. Every contact is an explicit pair (MJX evaluates all candidates). -->
+     the ball (0.254 m tall) and has no contact. Every contact is an explicit pair (MJX evaluates all candidates).
+     Only ball-floor (rolling) and ball-chassis (the kick) keep friction; against walls, posts, nets and distractors
+     contacts are frictionless (condim 1: 1 constraint row, not 4): 176 rows become 50, and the physics 1.7x faster
+     on 2 CPU cores (9.2k to 15.3k steps/s at batch 256). -->
 <mujoco model="kick_ball">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.025" gravity="0 0 -9.81" integrator="implicitfast" iterations="4" ls_iterations="4">
@@ -41,28 +44,28 @@
   <contact>
     <pair geom1="ball" geom2="floor" condim="3" friction="1 1 0.005 0.0001 0.0001"/>
     <pair geom1="ball" geom2="chassis"/>
-    <pair geom1="ball" geom2="wall_back"/>
-    <pair geom1="ball" geom2="wall_left"/>
-    <pair geom1="ball" geom2="wall_right"/>
-    <pair geom1="ball" geom2="post_left"/>
-    <pair geom1="ball" geom2="post_right"/>
-    <pair geom1="ball" geom2="net_left"/>
-    <pair geom1="ball" geom2="net_right"/>
-    <pair geom1="ball" geom2="net_back"/>
-    <pair geom1="ball" geom2="distractor0"/>
-    <pair geom1="ball" geom2="distractor1"/>
-    <pair geom1="ball" geom2="distractor2"/>
-    <pair geom1="chassis" geom2="wall_back"/>
-    <pair geom1="chassis" geom2="wall_left"/>
-    <pair geom1="chassis" geom2="wall_right"/>
-    <pair geom1="chassis" geom2="post_left"/>
-    <pair geom1="chassis" geom2="post_right"/>
-    <pair geom1="chassis" geom2="net_left"/>
-    <pair geom1="chassis" geom2="net_right"/>
-    <pair geom1="chassis" geom2="net_back"/>
-    <pair geom1="chassis" geom2="distractor0"/>
-    <pair geom1="chassis" geom2="distractor1"/>
-    <pair geom1="chassis" geom2="distractor2"/>
+    <pair geom1="ball" geom2="wall_back" condim="1"/>
+    <pair geom1="ball" geom2="wall_left" condim="1"/>
+    <pair geom1="ball" geom2="wall_right" condim="1"/>
+    <pair geom1="ball" geom2="post_left" condim="1"/>
+    <pair geom1="ball" geom2="post_right" condim="1"/>
+    <pair geom1="ball" geom2="net_left" condim="1"/>
+    <pair geom1="ball" geom2="net_right" condim="1"/>
+    <pair geom1="ball" geom2="net_back" condim="1"/>
+    <pair geom1="ball" geom2="distractor0" condim="1"/>
+    <pair geom1="ball" geom2="distractor1" condim="1"/>
+    <pair geom1="ball" geom2="distractor2" condim="1"/>
+    <pair geom1="chassis" geom2="wall_back" condim="1"/>
+    <pair geom1="chassis" geom2="wall_left" condim="1"/>
+    <pair geom1="chassis" geom2="wall_right" condim="1"/>
+    <pair geom1="chassis" geom2="post_left" condim="1"/>
+    <pair geom1="chassis" geom2="post_right" condim="1"/>
+    <pair geom1="chassis" geom2="net_left" condim="1"/>
+    <pair geom1="chassis" geom2="net_right" condim="1"/>
+    <pair geom1="chassis" geom2="net_back" condim="1"/>
+    <pair geom1="chassis" geom2="distractor0" condim="1"/>
+    <pair geom1="chassis" geom2="distractor1" condim="1"/>
+    <pair geom1="chassis" geom2="distractor2" condim="1"/>
   </contact>
   <include file="pioneer_actuators.xml"/>
 </mujoco>

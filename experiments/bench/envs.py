@@ -2,7 +2,7 @@
 
     python -m experiments.bench.envs [--tasks reacher,pusher] [--batches 1,256,4096] [--steps 200]
 
-CPU default batches 1, 256, 4096; GPU 1024 ... 16384. Writes experiments/results/envs_{cpu,gpu}.json
+CPU default batches 1, 256, 4096; GPU 4096, 16384, 65536. Writes experiments/results/envs_{cpu,gpu}.json
 ({"card": ..., "<task>": {"<batch>": env_steps_per_s}}) and envs_{cpu,gpu}_detail.json (compile times,
 physics steps/s, settings), then prints a table.
 """
@@ -10,12 +10,15 @@ physics steps/s, settings), then prints a table.
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import sys
 import time
 
 import jax
 
 import envs_mjx
-from experiments.bench.common import device_name, on_gpu, stamp, write_json
+from experiments.bench.common import RESULTS, device_name, on_gpu, stamp, write_json
 
 
 def measure(name: str, batch: int, steps: int) -> dict:
@@ -55,20 +58,40 @@ def measure(name: str, batch: int, steps: int) -> dict:
     }
 
 
+def _load(name: str, default: dict) -> dict:
+    path = os.path.join(RESULTS, name)
+    if not os.path.exists(path):
+        return default
+    with open(path) as f:
+        old = json.load(f)
+    if old.get("card") != default["card"]:
+        raise SystemExit(f"--merge: {path} was measured on {old.get('card')!r}, not {default['card']!r}")
+    return old
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", default=",".join(envs_mjx.NAMES))
     p.add_argument("--batches", default=None, help="comma-separated; default by platform")
     p.add_argument("--steps", type=int, default=200, help="env steps per measured call (2 arm episodes)")
+    p.add_argument("--merge", action="store_true",
+                   help="update the committed results JSON with these tasks/batches, not replace it")
     args = p.parse_args(argv)
     gpu = on_gpu()
-    batches = [int(b) for b in (args.batches or ("1024,4096,8192,16384" if gpu else "1,256,4096")).split(",")]
+    batches = [int(b) for b in (args.batches or ("4096,16384,65536" if gpu else "1,256,4096")).split(",")]
     tasks = [envs_mjx.canonical_name(t) for t in args.tasks.split(",")]
     card = device_name()
-    headline, detail = {"card": card}, {"card": card, **stamp(), "command": "make bench-envs", "results": {}}
+    command = " ".join(["python -m experiments.bench.envs", *(sys.argv[1:] if argv is None else argv)])
+    headline, detail = {"card": card}, {"card": card, **stamp(), "command": command, "results": {}}
+    tag = "gpu" if gpu else "cpu"
+    if args.merge:
+        headline, detail = _load(f"envs_{tag}.json", headline), _load(f"envs_{tag}_detail.json", detail)
+        detail.update(stamp())
+        detail["command"] = f"{detail.get('command', '')}; then {command}"
     rows = []
     for task in tasks:
-        headline[task], detail["results"][task] = {}, {}
+        headline.setdefault(task, {})
+        detail["results"].setdefault(task, {})
         for b in batches:
             r = measure(task, b, args.steps)
             headline[task][str(b)] = round(r["env_steps_per_s"])
@@ -77,7 +100,6 @@ def main(argv=None):
             print(f"{task:10s} batch {b:6d}: {r['env_steps_per_s']:12,.0f} env steps/s  compile {r['compile_s']:.1f}s",
                   flush=True)
             # Written after every measurement, so a run cut short still leaves what it measured.
-            tag = "gpu" if gpu else "cpu"
             write_json(f"envs_{tag}.json", headline)
             write_json(f"envs_{tag}_detail.json", detail)
     print(f"\nEnv throughput on {card} (random actions, autoreset, {args.steps} steps per call)")

@@ -1,0 +1,178 @@
+"""Checkpoints of the whole training state with orbax: params, targets, optimiser states, alphas, rng keys,
+counters, env state and (optionally) the replay, with the config, its hash and the library versions.
+
+Layout: <run>/checkpoints/<env_steps>/{state, replay?, meta}. orbax writes a step into a temporary directory and
+renames it when complete, so a kill during a save leaves the previous step as the latest usable one; the last
+`keep` steps are kept. Every failure a user can cause raises `CheckpointError` with what was wrong and what
+would be right.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import jax
+
+from hidio_jax import config as config_lib
+from hidio_jax.run_log import versions
+
+
+class CheckpointError(RuntimeError):
+    pass
+
+
+def _ocp():
+    import orbax.checkpoint as ocp
+
+    return ocp
+
+
+def _flat(tree) -> dict:
+    """{path: leaf} without zero-size leaves (mjx.Data has some; orbax cannot store them): trees of any structure
+    (None members included) go through orbax as flat dicts, and come back into the structure of a template."""
+    leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
+    return {jax.tree_util.keystr(p): x for p, x in leaves if x.size > 0}
+
+
+def _unflat(template, flat: dict):
+    paths, treedef = jax.tree_util.tree_flatten_with_path(template)
+    out = [flat[jax.tree_util.keystr(p)] if x.size > 0 else x for p, x in paths]
+    return jax.tree_util.tree_unflatten(treedef, out)
+
+
+def _abstract(tree) -> dict:
+    return {k: jax.ShapeDtypeStruct(x.shape, x.dtype) for k, x in _flat(tree).items()}
+
+
+def checkpoint_dir(run_dir: str) -> str:
+    return os.path.join(os.path.abspath(run_dir), "checkpoints")
+
+
+class Checkpointer:
+    def __init__(self, run_dir: str, keep: int = 3):
+        ocp = _ocp()
+        if keep < 1:
+            raise ValueError(f"checkpoints to keep must be >= 1, got {keep}")
+        self.dir = checkpoint_dir(run_dir)
+        self.manager = ocp.CheckpointManager(
+            self.dir, options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True))
+
+    def save(self, step: int, state, cfg: config_lib.ExperimentConfig, policy, with_replay: bool) -> None:
+        """Blocks until written: the next chunk donates (overwrites) the arrays being saved."""
+        ocp = _ocp()
+        items = {"state": ocp.args.StandardSave(_flat(state.replace(replay=None))),
+                 "policy": ocp.args.StandardSave(_flat(policy)),
+                 "meta": ocp.args.JsonSave({"config": cfg.to_dict(), "config_hash": cfg.hash(), "versions": versions(),
+                                            "env_steps": int(step), "with_replay": bool(with_replay)})}
+        if with_replay:
+            items["replay"] = ocp.args.StandardSave(_flat(state.replay))
+        self.manager.save(int(step), args=ocp.args.Composite(**items))
+        self.manager.wait_until_finished()
+
+    def close(self) -> None:
+        self.manager.close()
+
+
+def _resolve(path: str) -> tuple[str, int | None]:
+    """A run dir, its checkpoints/ dir or one step dir -> (checkpoints dir, step or None for the latest)."""
+    path = os.path.abspath(path)
+    if not os.path.exists(path):
+        raise CheckpointError(f"no checkpoint at {path!r}: the path does not exist")
+    if os.path.isdir(os.path.join(path, "checkpoints")):
+        return os.path.join(path, "checkpoints"), None
+    if os.path.basename(path) == "checkpoints":
+        return path, None
+    parent, name = os.path.split(path)
+    if name.isdigit():
+        return parent, int(name)
+    raise CheckpointError(f"{path!r} is neither a run directory, its checkpoints/ directory, nor a step directory")
+
+
+def latest_step(path: str) -> int | None:
+    ckpt_dir, step = _resolve(path)
+    if step is not None:
+        return step
+    steps = [int(d) for d in os.listdir(ckpt_dir) if d.isdigit() and os.path.isdir(os.path.join(ckpt_dir, d))]
+    return max(steps) if steps else None
+
+
+def read_meta(path: str) -> dict:
+    ckpt_dir, step = _resolve(path)
+    step = step if step is not None else latest_step(path)
+    if step is None:
+        raise CheckpointError(f"no complete checkpoint under {ckpt_dir!r}")
+    ocp = _ocp()
+    try:
+        with ocp.CheckpointManager(ckpt_dir) as mngr:
+            out = mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))
+    except Exception as e:  # orbax raises many types for a damaged directory
+        raise CheckpointError(f"checkpoint {ckpt_dir}/{step} is unreadable or incomplete ({type(e).__name__}: "
+                              f"{e}); use an earlier step or start again") from None
+    return {**out["meta"], "step": step, "dir": ckpt_dir}
+
+
+# Fields that do not change what a run computes (how far it goes, how often Python logs, evaluates or saves):
+# a run resumed with other values of these is the same run.
+RUN_LENGTH_FIELDS = {"total_steps", "log_every", "iterations_per_call", "eval_every", "eval_episodes",
+                     "checkpoint_every", "checkpoint_keep", "checkpoint_replay_max_mb"}
+
+
+def identity(cfg_dict: dict) -> dict:
+    return {**cfg_dict, "loop": {k: v for k, v in cfg_dict["loop"].items() if k not in RUN_LENGTH_FIELDS}}
+
+
+def config_differences(saved: dict, requested: dict) -> list[tuple[str, Any, Any]]:
+    norm = lambda d: json.loads(json.dumps(identity(d)))  # noqa: E731  (tuples and lists compare alike)
+    return _diff(norm(saved), norm(requested))
+
+
+def check_compatible(meta: dict, cfg: config_lib.ExperimentConfig) -> None:
+    """Refuse a checkpoint made by another env, algorithm, feature or network shape, naming the differences."""
+    diffs = config_differences(meta["config"], cfg.to_dict())
+    if diffs:
+        raise CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} was made with another config: "
+                              + "; ".join(f"{k}: checkpoint {a!r}, requested {b!r}" for k, a, b in diffs[:12]))
+
+
+def _diff(a: Any, b: Any, prefix: str = "") -> list:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += _diff(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [(prefix[:-1], a, b)]
+
+
+def restore(path: str, template, cfg: config_lib.ExperimentConfig):
+    """The training state at `path` (latest step of a run dir, or one step dir), shaped like `template`."""
+    meta = read_meta(path)
+    check_compatible(meta, cfg)
+    ocp = _ocp()
+    body = template.replace(replay=None)
+    items = {"state": ocp.args.StandardRestore(_abstract(body))}
+    if meta["with_replay"]:
+        items["replay"] = ocp.args.StandardRestore(_abstract(template.replay))
+    try:
+        with ocp.CheckpointManager(meta["dir"]) as mngr:
+            out = mngr.restore(meta["step"], args=ocp.args.Composite(**items))
+    except Exception as e:
+        raise CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} could not be restored "
+                              f"({type(e).__name__}: {e})") from None
+    replay = _unflat(template.replay, out["replay"]) if meta["with_replay"] else template.replay
+    return _unflat(body, out["state"]).replace(replay=replay), meta
+
+
+def restore_policy(path: str, template):
+    """Only the policy (the actors' params) of a checkpoint, shaped like `template`; and its metadata."""
+    meta = read_meta(path)
+    ocp = _ocp()
+    try:
+        with ocp.CheckpointManager(meta["dir"]) as mngr:
+            out = mngr.restore(meta["step"],
+                               args=ocp.args.Composite(policy=ocp.args.StandardRestore(_abstract(template))))
+    except Exception as e:
+        raise CheckpointError(f"the policy of checkpoint {meta['dir']}/{meta['step']} could not be restored "
+                              f"({type(e).__name__}: {e})") from None
+    return _unflat(template, out["policy"]), meta

@@ -1,0 +1,286 @@
+"""Typed configs. The paper's per-env values live in one table here (`PAPER`), and nowhere else.
+
+An `ExperimentConfig` is a frozen tree of dataclasses: `sac` (the flat SAC learner, also the HIDIO scheduler's
+networks), `hidio` (the option level, used by algo 'hidio') and `loop` (envs, rollout, replay, budgets).
+`experiment_config(env, algo, overrides)` builds one from the table and dotted overrides such as
+{"loop.num_envs": "256", "sac.batch_size": 512}; a bad key or value raises ValueError naming the valid ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import typing
+from typing import Any
+
+import envs_mjx
+
+ALGOS = ("sac", "sac_actrepeat", "hidio")
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+    """One SAC learner: tanh-Gaussian actor, twin critics with Polyak targets, learned or fixed alpha."""
+
+    hidden: tuple[int, ...] = (256, 256, 256)
+    learning_rate: float = 1e-4
+    batch_size: int = 2048
+    gamma: float = 0.99
+    tau: float = 0.001
+    target_update_period: int = 1
+    # None: alpha is learned towards the target entropy below; a number: alpha fixed at that value.
+    fixed_alpha: float | None = None
+    init_log_alpha: float = 0.0
+    # Target entropy = sum over action dims of [ln(max - min) + ln(delta)] (HIDIO.md section 2).
+    target_entropy_delta: float = 0.2
+    log_std_min: float = -20.0
+    log_std_max: float = 2.0
+
+    def validate(self) -> None:
+        _positive(self, "learning_rate", "batch_size", "target_update_period", "target_entropy_delta")
+        if not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"sac.hidden must be non-empty positive sizes, got {self.hidden}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"sac.gamma must be in [0, 1], got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"sac.tau must be in (0, 1], got {self.tau}")
+        if self.fixed_alpha is not None and self.fixed_alpha < 0:
+            raise ValueError(f"sac.fixed_alpha must be >= 0 or None, got {self.fixed_alpha}")
+        if self.log_std_min >= self.log_std_max:
+            raise ValueError(f"sac.log_std_min must be < log_std_max, got {self.log_std_min}, {self.log_std_max}")
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopConfig:
+    """The scanned rollout-train loop. Sizes count env steps unless named otherwise."""
+
+    num_envs: int = 20
+    rollout_length: int = 25  # agent steps per env per iteration
+    updates_per_iteration: int = 100
+    replay_size: int = 4_000_000  # transitions held in total; each env gets replay_size // num_envs rows
+    warmup_steps: int = 10_000  # env steps of uniform random actions before the first update
+    total_steps: int = 3_000_000
+    action_repeat: int = 1
+    iterations_per_call: int = 0  # iterations scanned per jitted call; 0: derived from log_every
+    log_every: int = 50_000
+    eval_every: int = 250_000
+    eval_episodes: int = 50
+    checkpoint_every: int = 500_000  # env steps between checkpoints (and one at the end); 0: none
+    checkpoint_keep: int = 3
+    checkpoint_replay_max_mb: int = 2048  # the replay goes into checkpoints when it is at most this size
+    seed: int = 0
+
+    def validate(self) -> None:
+        _positive(self, "num_envs", "rollout_length", "replay_size", "total_steps", "action_repeat", "log_every",
+                  "eval_every", "eval_episodes", "checkpoint_keep")
+        for name in ("updates_per_iteration", "warmup_steps", "iterations_per_call", "checkpoint_every",
+                     "checkpoint_replay_max_mb"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"loop.{name} must be >= 0, got {getattr(self, name)}")
+        if self.replay_rows < self.rollout_length:
+            raise ValueError(
+                f"loop.replay_size={self.replay_size} gives {self.replay_rows} rows per env for {self.num_envs} envs, "
+                f"fewer than rollout_length={self.rollout_length}; raise replay_size or lower num_envs")
+
+    @property
+    def replay_rows(self) -> int:
+        return self.replay_size // self.num_envs
+
+    @property
+    def env_steps_per_iteration(self) -> int:
+        return self.num_envs * self.rollout_length * self.action_repeat
+
+    @property
+    def scan_iterations(self) -> int:
+        if self.iterations_per_call:
+            return self.iterations_per_call
+        return max(1, self.log_every // self.env_steps_per_iteration)
+
+
+@dataclasses.dataclass(frozen=True)
+class HIDIOConfig:
+    """The option level (HIDIO.md sections 1-4). Used by algo 'hidio'."""
+
+    option_length: int = 3  # K
+    option_dim: int = 8  # D
+    feature: str = "state_action"
+    shortsighted: str = "hard"  # hard: no bootstrap across option boundaries; soft: eta = 1 - 1/K every step
+    worker_hidden: tuple[int, ...] = (128, 128)
+    worker_embed: int = 128
+    worker_alpha: float = 0.01
+    discriminator_hidden: tuple[int, ...] = (64, 64)
+    scheduler_target_entropy_delta: float = 0.2
+    scheduler_warmup: int = 0  # option transitions in replay before the scheduler trains (reference: 50k)
+    # Options drawn uniformly from [-1, 1]^D instead of by the scheduler while training (the worker and the
+    # discriminator learn alone: the paper's pre-training baseline, and the option-discovery check in the tests).
+    uniform_options: bool = False
+
+    def validate(self) -> None:
+        if self.option_length < 1:
+            raise ValueError(f"hidio.option_length (K) must be >= 1, got {self.option_length}")
+        if self.option_dim < 1:
+            raise ValueError(f"hidio.option_dim (D) must be >= 1, got {self.option_dim}")
+        from hidio_jax import features
+
+        features.check(self.feature)
+        if self.shortsighted not in ("hard", "soft"):
+            raise ValueError(f"hidio.shortsighted must be one of ['hard', 'soft'], got {self.shortsighted!r}")
+        _positive(self, "worker_embed")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    env: str
+    algo: str
+    sac: SACConfig = SACConfig()
+    loop: LoopConfig = LoopConfig()
+    hidio: HIDIOConfig = HIDIOConfig()
+    # Task config overrides passed to envs_mjx.make, as sorted (name, value) pairs (hashable, JSON-able).
+    env_overrides: tuple[tuple[str, Any], ...] = ()
+
+    def validate(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; valid: {list(ALGOS)}")
+        envs_mjx.canonical_name(self.env)
+        self.sac.validate()
+        self.loop.validate()
+        self.hidio.validate()
+
+    @property
+    def replay_ratio(self) -> float:
+        """Sampled transitions per collected transition (agent steps), per learner."""
+        collected = self.loop.num_envs * self.loop.rollout_length
+        return self.loop.updates_per_iteration * self.sac.batch_size / collected
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def hash(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+# The authors' per-env settings (HIDIO.md section 7). Keys are dotted config paths. Pusher and Reacher share one
+# column of the table, GoalTask and KickBall another but for KickBall's longer episode (gamma = 1 - 1/T).
+_ARM = {
+    "loop.num_envs": 20, "loop.rollout_length": 25, "loop.updates_per_iteration": 100,
+    "loop.replay_size": 200_000 * 20, "loop.warmup_steps": 10_000, "loop.total_steps": 3_000_000,
+    "loop.eval_episodes": 50, "sac.learning_rate": 1e-4, "sac.batch_size": 2048, "sac.gamma": 0.99,
+    "sac.tau": 0.001, "sac.target_update_period": 1, "hidio.option_dim": 8, "hidio.discriminator_hidden": (64, 64),
+}
+_DIFF_DRIVE = {
+    "loop.num_envs": 10, "loop.rollout_length": 100, "loop.updates_per_iteration": 100,
+    "loop.replay_size": 20_000 * 10, "loop.warmup_steps": 10_000, "loop.total_steps": 5_000_000,
+    "loop.eval_episodes": 100, "sac.learning_rate": 5e-4, "sac.batch_size": 1024, "sac.gamma": 0.99,
+    "sac.tau": 0.05, "sac.target_update_period": 100, "hidio.option_dim": 4, "hidio.discriminator_hidden": (32, 32),
+}
+PAPER: dict[str, dict[str, Any]] = {
+    "pusher": _ARM,
+    "reacher": _ARM,
+    "goal_task": _DIFF_DRIVE,
+    "kick_ball": {**_DIFF_DRIVE, "sac.gamma": 0.995},
+}
+# SAC + ActRepeat: the action is held K = 3 env steps (HIDIO.md section 8).
+ALGO_DEFAULTS: dict[str, dict[str, Any]] = {"sac": {}, "sac_actrepeat": {"loop.action_repeat": 3}, "hidio": {}}
+
+
+def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] | None = None,
+                      env_overrides: dict[str, Any] | None = None) -> ExperimentConfig:
+    """The paper's config for (env, algo), then `overrides` (dotted keys; values typed or strings)."""
+    name = envs_mjx.canonical_name(env)
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; valid: {list(ALGOS)}")
+    cfg = ExperimentConfig(env=name, algo=algo)
+    cfg = apply_overrides(cfg, {**PAPER[name], **ALGO_DEFAULTS[algo]})
+    cfg = apply_overrides(cfg, overrides or {})
+    if env_overrides:
+        _check_env_overrides(name, env_overrides)
+        cfg = dataclasses.replace(cfg, env_overrides=tuple(sorted(env_overrides.items())))
+    cfg.validate()
+    return cfg
+
+
+def _check_env_overrides(name: str, overrides: dict[str, Any]) -> None:
+    from envs_mjx.base import replace_config
+
+    replace_config(envs_mjx.config_class(name)(), overrides)
+
+
+def override_keys(cfg: ExperimentConfig) -> list[str]:
+    return [f"{sec}.{f.name}" for sec in ("sac", "loop", "hidio") for f in dataclasses.fields(getattr(cfg, sec))]
+
+
+def apply_overrides(cfg: ExperimentConfig, overrides: dict[str, Any]) -> ExperimentConfig:
+    valid = override_keys(cfg)
+    sections: dict[str, dict[str, Any]] = {}
+    for key, value in overrides.items():
+        if key not in valid:
+            raise ValueError(f"unknown config key {key!r}; valid: {valid}")
+        sec, field = key.split(".", 1)
+        ftype = {f.name: f.type for f in dataclasses.fields(getattr(cfg, sec))}[field]
+        sections.setdefault(sec, {})[field] = _coerce(key, value, ftype)
+    for sec, fields in sections.items():
+        cfg = dataclasses.replace(cfg, **{sec: dataclasses.replace(getattr(cfg, sec), **fields)})
+    return cfg
+
+
+def _coerce(key: str, value: Any, ftype: Any) -> Any:
+    """A string from the command line (or a typed value) as the field's declared type."""
+    hint = _resolve(ftype)
+    args = typing.get_args(hint)
+    optional = type(None) in args
+    if optional:
+        hint = next(a for a in args if a is not type(None))
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+            return None
+    try:
+        if typing.get_origin(hint) is tuple:
+            if isinstance(value, str):
+                value = [v for v in value.replace("(", "").replace(")", "").split(",") if v.strip()]
+            return tuple(int(v) for v in value)
+        if hint is bool:
+            if isinstance(value, str):
+                if value.lower() not in ("1", "0", "true", "false", "yes", "no"):
+                    raise ValueError(value)
+                return value.lower() in ("1", "true", "yes")
+            return bool(value)
+        if hint is int:
+            f = float(value)
+            if not math.isfinite(f) or f != int(f):
+                raise ValueError(value)
+            return int(f)
+        if hint is float:
+            f = float(value)
+            if not math.isfinite(f):
+                raise ValueError(value)
+            return f
+        return str(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"config key {key!r}: cannot read {value!r} as {hint}") from None
+
+
+def _resolve(ftype: Any) -> Any:
+    if isinstance(ftype, str):  # `from __future__ import annotations` leaves the annotations as strings
+        ns = {"tuple": tuple, "int": int, "float": float, "str": str, "bool": bool, "Any": Any}
+        return eval(ftype, ns)  # noqa: S307 - our own dataclass annotations only
+    return ftype
+
+
+def _positive(cfg: Any, *names: str) -> None:
+    for name in names:
+        if not getattr(cfg, name) > 0:
+            raise ValueError(f"{type(cfg).__name__}.{name} must be > 0, got {getattr(cfg, name)}")
+
+
+def from_dict(d: dict) -> ExperimentConfig:
+    """Inverse of `to_dict` (for config.json in a run dir)."""
+    return ExperimentConfig(
+        env=d["env"], algo=d["algo"], sac=_section(SACConfig, d["sac"]), loop=_section(LoopConfig, d["loop"]),
+        hidio=_section(HIDIOConfig, d["hidio"]),
+        env_overrides=tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in d.get("env_overrides", ())))
+
+
+def _section(cls, d: dict):
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+    return cls(**kwargs)

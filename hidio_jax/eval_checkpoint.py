@@ -1,0 +1,77 @@
+"""Evaluate a checkpoint's policy: the CLI behind `make eval CKPT=<run dir or step dir> EPISODES=100`.
+
+    python -m hidio_jax.eval_checkpoint --ckpt runs/x [--episodes 100] [--seed 0] [--out eval.json]
+
+Restores only the policy (the actors), never the training state, builds the env and agent from the
+checkpoint's own config, runs the deterministic evaluation (both levels for HIDIO, options switching every K
+steps) on fresh episodes, prints the success rate with a 95% Wilson interval and the return, and writes eval.json
+next to the checkpoints (or to --out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+
+import jax
+
+import envs_mjx
+from hidio_jax import checkpoint as ckpt
+from hidio_jax import config as config_lib
+from hidio_jax.evaluate import binomial_ci, make_evaluator
+from hidio_jax.experiment import make_agent
+from hidio_jax.run_log import write_json_atomic
+
+
+def evaluate_checkpoint(path: str, episodes: int, seed: int = 0) -> dict:
+    meta = ckpt.read_meta(path)
+    try:
+        cfg = config_lib.from_dict(meta["config"])
+        cfg.validate()
+    except (KeyError, TypeError, ValueError) as e:
+        raise ckpt.CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} has a config this version cannot "
+                                   f"read ({e}); it was saved with {meta.get('versions')}") from None
+    cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, eval_episodes=episodes))
+    env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides))
+    agent = make_agent(cfg, env)
+    template = agent.init(jax.random.PRNGKey(0))
+    policy, _ = ckpt.restore_policy(path, agent.policy_params(template))
+    state = agent.with_policy(template, policy)
+    m = jax.device_get(make_evaluator(env, agent, episodes, cfg.loop.action_repeat)(state, jax.random.PRNGKey(seed)))
+    lo, hi = binomial_ci(float(m["success"].sum()), episodes)
+    return {"env": cfg.env, "algo": cfg.algo, "feature": cfg.hidio.feature if cfg.algo == "hidio" else None,
+            "checkpoint": f"{meta['dir']}/{meta['step']}", "env_steps": meta["env_steps"], "episodes": episodes,
+            "seed": seed, "success_rate": float(m["success_rate"]), "success_ci95": [lo, hi],
+            "return_mean": float(m["return_mean"]), "return_std": float(m["return_std"]),
+            "episode_length": float(m["episode_length"]), "config_hash": meta["config_hash"]}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m hidio_jax.eval_checkpoint", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--ckpt", required=True, help="a run directory (latest checkpoint) or one step directory")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="where to write eval.json (default: beside the checkpoints)")
+    args = p.parse_args(argv)
+    if args.episodes < 1:
+        print(f"error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    try:
+        result = evaluate_checkpoint(args.ckpt, args.episodes, args.seed)
+    except ckpt.CheckpointError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out = args.out or os.path.join(os.path.dirname(result["checkpoint"].rstrip("/").rsplit("/", 1)[0]), "eval.json")
+    write_json_atomic(out, result)
+    lo, hi = result["success_ci95"]
+    print(f"{result['algo']} on {result['env']} at {result['env_steps']} env steps, {args.episodes} episodes: "
+          f"success {result['success_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}), return {result['return_mean']:.3f} "
+          f"+- {result['return_std']:.3f}; wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+"""Deterministic evaluation: N fresh episodes in parallel, the policy's mean action (tanh of the mean).
+
+Each of the N env slots plays exactly one episode (its first); success is the task's success on the step the
+episode ended: for Pusher/Reacher the goal condition at the final step, for GoalTask/KickBall reaching the goal
+(the episode ends there).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+import envs_mjx
+
+
+def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat: int = 1):
+    """A jitted `evaluate(agent_state, key) -> metrics` over `num_episodes` fresh episodes."""
+    if num_episodes < 1:
+        raise ValueError(f"eval episodes must be >= 1, got {num_episodes}")
+    benv = envs_mjx.AutoResetBatchEnv(env, num_episodes)
+    if action_repeat > 1:
+        benv = envs_mjx.ActionRepeatBatchEnv(benv, action_repeat)
+    steps = math.ceil(env.episode_length / action_repeat)
+
+    def evaluate(agent_state, key):
+        k_reset, k_act = jax.random.split(key)
+        state = benv.reset(k_reset)
+        carry = agent.init_carry(num_episodes)
+        zeros = jnp.zeros(num_episodes, jnp.float32)
+
+        def body(c, k):
+            s, carry, seen, ret, succ, length = c
+            action, carry = agent.act(agent_state, carry, s.obs, k, False, deterministic=True)
+            nxt = benv.step(s, action)
+            carry, _ = agent.observe(carry, s.obs, action, nxt)
+            first = (nxt.done > 0) & ~seen
+            ret = jnp.where(first, nxt.info["final_return"], ret)
+            succ = jnp.where(first, nxt.info["final_success"], succ)
+            length = jnp.where(first, nxt.info["final_length"].astype(jnp.float32), length)
+            return (nxt, carry, seen | first, ret, succ, length), None
+
+        init = (state, carry, jnp.zeros(num_episodes, bool), zeros, zeros, zeros)
+        (_, _, seen, ret, succ, length), _ = jax.lax.scan(body, init, jax.random.split(k_act, steps))
+        return {"success_rate": jnp.mean(succ), "return_mean": jnp.mean(ret), "return_std": jnp.std(ret),
+                "episode_length": jnp.mean(length), "finished": jnp.mean(seen.astype(jnp.float32)),
+                "success": succ, "returns": ret}
+
+    return jax.jit(evaluate)
+
+
+def binomial_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval for a success rate (95% by default); sound at 0% and 100% too."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def make_option_rollout(env: envs_mjx.MjxEnv, agent, num_envs: int, steps: int | None = None):
+    """A jitted `rollout(agent_state, options [num_envs, D], key)` that holds each env's option for a whole episode
+    (the worker deterministic, the clock still cycling every K steps), for option pictures and option checks.
+    Returns obs [T + 1, N, obs] (the first episode only: no reset inside), actions [T, N, act], and the env
+    states' pipeline data [T + 1] for plotting positions."""
+    benv = envs_mjx.AutoResetBatchEnv(env, num_envs)
+    steps = steps or env.episode_length
+
+    def rollout(agent_state, options, key):
+        state = benv.reset(key)
+        carry = agent.init_carry(num_envs)
+
+        def body(c, _):
+            s, carry = c
+            action, carry = agent.act(agent_state, carry, s.obs, key, False, deterministic=True, option=options)
+            nxt = benv.step(s, action)
+            carry, _ = agent.observe(carry, s.obs, action, nxt)
+            return (nxt, carry), (nxt.info["final_obs"], action, nxt.pipeline_state.qpos, nxt.done)
+
+        (_, _), (obs, actions, qpos, done) = jax.lax.scan(body, (state, carry), None, length=steps)
+        return {"obs": jnp.concatenate([state.obs[None], obs]), "actions": actions,
+                "qpos": jnp.concatenate([state.pipeline_state.qpos[None], qpos]), "done": done}
+
+    return jax.jit(rollout)

@@ -1,0 +1,43 @@
+"""From a config to the objects a run needs: the task, the batch env, the agent, the trainer and the evaluator."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import envs_mjx
+from hidio_jax.config import ExperimentConfig
+from hidio_jax.evaluate import make_evaluator
+from hidio_jax.loop import Trainer
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    config: ExperimentConfig
+    env: envs_mjx.MjxEnv
+    agent: object
+    trainer: Trainer
+    evaluate: object  # jitted (agent_state, key) -> metrics
+
+
+def make_agent(cfg: ExperimentConfig, env: envs_mjx.MjxEnv):
+    if cfg.algo in ("sac", "sac_actrepeat"):
+        from hidio_jax.agents.sac import SACAgent
+
+        return SACAgent.from_config(cfg, env.observation_size, env.action_size)
+    from hidio_jax.agents.hidio import HIDIOAgent
+
+    return HIDIOAgent.from_config(cfg, env.observation_size, env.action_size)
+
+
+def build(cfg: ExperimentConfig) -> Experiment:
+    cfg.validate()
+    env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides))
+    benv = envs_mjx.AutoResetBatchEnv(env, cfg.loop.num_envs)
+    if cfg.loop.action_repeat > 1:
+        benv = envs_mjx.ActionRepeatBatchEnv(benv, cfg.loop.action_repeat)
+    agent = make_agent(cfg, env)
+    loop = cfg.loop
+    trainer = Trainer(benv, agent, loop.rollout_length, loop.updates_per_iteration, loop.replay_rows,
+                      loop.warmup_steps, loop.scan_iterations)
+    evaluate = make_evaluator(env, agent, loop.eval_episodes, loop.action_repeat)
+    return Experiment(cfg, env, agent, trainer, evaluate)

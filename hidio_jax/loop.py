@@ -1,0 +1,135 @@
+"""The jitted, donated, scanned rollout-train step that every agent shares.
+
+One iteration: `rollout_length` vectorised env steps (acting with the current policy, or uniformly at random
+during warm-up), one ring write of the [rollout_length, num_envs] chunk into replay, then
+`updates_per_iteration` SGD steps (skipped, under lax.cond, until warm-up is over). `Trainer.chunk` scans
+`scan_iterations` iterations in one call and donates the state, so the whole chunk stays on device; Python only
+logs, evaluates and checkpoints between chunks.
+
+An agent provides: init(key), init_carry(num_envs) (its per-env acting state), act(state, carry, obs, key,
+random, deterministic) -> (action, carry), observe(carry, obs, action, next_env_state) -> (carry, record),
+step_stats(record) -> dict of per-step counts to sum, init_replay(record_example, rows), insert(replay, records),
+can_train(replay), update(state, replay, key) -> (state, metrics). The env axis is explicit everywhere and
+no global state is read, so a multi-device version only has to shard that axis.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+from brax.envs.base import State
+
+# How often each jitted function was traced; the trace-count test reads it (a run must compile once).
+TRACE_COUNTS: collections.Counter = collections.Counter()
+
+
+@flax.struct.dataclass
+class TrainState:
+    agent: Any
+    env_state: State
+    carry: Any
+    replay: Any  # the agent's replay pytree (rb.Replay, or several)
+    key: jax.Array
+    env_steps: jax.Array  # int32, env steps collected (action repeat counted in env steps)
+    iterations: jax.Array  # int32
+
+
+@dataclasses.dataclass(frozen=True)
+class Trainer:
+    env: Any  # an AutoResetBatchEnv (or ActionRepeatBatchEnv over one)
+    agent: Any
+    rollout_length: int
+    updates_per_iteration: int
+    replay_rows: int
+    warmup_steps: int
+    scan_iterations: int
+    chunk: Any = dataclasses.field(init=False, repr=False, compare=False)  # jit(scan(iteration)), state donated
+
+    @property
+    def num_envs(self) -> int:
+        return self.env.num_envs
+
+    def init(self, key: jax.Array) -> TrainState:
+        k_agent, k_env, k_run = jax.random.split(key, 3)
+        agent_state = self.agent.init(k_agent)
+        env_state = jax.jit(self.env.reset)(k_env)
+        carry = self.agent.init_carry(self.num_envs)
+        record = jax.eval_shape(lambda s, c: self._rollout_step(agent_state, s, c, k_run, True)[1][0],
+                                env_state, carry)
+        replay = self.agent.init_replay(record, self.replay_rows)
+        ts = TrainState(agent_state, env_state, carry, replay, k_run, jnp.zeros((), jnp.int32),
+                        jnp.zeros((), jnp.int32))
+        # Donation needs every leaf in its own buffer; init shares some (a target network starts as its online
+        # copy, a reset returns one zeros array under several names), so each leaf gets its own copy once.
+        return jax.tree_util.tree_map(lambda x: jnp.array(x, copy=True), ts)
+
+    def _rollout_step(self, agent_state, env_state, carry, key, random):
+        action, carry = self.agent.act(agent_state, carry, env_state.obs, key, random)
+        nxt = self.env.step(env_state, action)
+        carry, record = self.agent.observe(carry, env_state.obs, action, nxt)
+        done = nxt.done
+        made = nxt.info["env_steps"] if "env_steps" in nxt.info else jnp.ones_like(done, jnp.int32)
+        stats = {"episodes": jnp.sum(done), "return_sum": jnp.sum(done * nxt.info["final_return"]),
+                 "success_sum": jnp.sum(done * nxt.info["final_success"]), "env_steps": jnp.sum(made),
+                 **self.agent.step_stats(record)}
+        return (nxt, carry), (record, stats)
+
+    def iteration(self, ts: TrainState) -> tuple[TrainState, dict]:
+        key, k_roll, k_upd = jax.random.split(ts.key, 3)
+        random = ts.env_steps < self.warmup_steps
+
+        def step(c, k):
+            return self._rollout_step(ts.agent, *c, k, random)
+
+        (env_state, carry), (records, stats) = jax.lax.scan(
+            step, (ts.env_state, ts.carry), jax.random.split(k_roll, self.rollout_length))
+        replay = self.agent.insert(ts.replay, records)
+        env_steps = ts.env_steps + jnp.sum(stats["env_steps"])
+        train = (env_steps >= self.warmup_steps) & self.agent.can_train(replay)
+
+        def updates(agent_state):
+            def one(s, k):
+                return self.agent.update(s, replay, k)
+
+            s, m = jax.lax.scan(one, agent_state, jax.random.split(k_upd, self.updates_per_iteration))
+            return s, jax.tree_util.tree_map(jnp.mean, m)
+
+        if self.updates_per_iteration > 0:
+            zeros = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype),
+                                           jax.eval_shape(updates, ts.agent)[1])
+            agent_state, metrics = jax.lax.cond(train, updates, lambda s: (s, zeros), ts.agent)
+        else:
+            agent_state, metrics = ts.agent, {}
+        metrics = {**metrics, **{k: jnp.sum(v) for k, v in stats.items()}, "trained": train.astype(jnp.float32)}
+        new = TrainState(agent_state, env_state, carry, replay, key, env_steps, ts.iterations + 1)
+        return new, metrics
+
+    def _chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
+        TRACE_COUNTS["chunk"] += 1
+        return jax.lax.scan(lambda s, _: self.iteration(s), ts, None, length=self.scan_iterations)
+
+    def __post_init__(self):
+        # One jitted chunk per Trainer, made once: a fresh jax.jit per call would compile again.
+        object.__setattr__(self, "chunk", jax.jit(self._chunk, donate_argnums=0))
+
+
+def summarize(metrics: dict) -> dict:
+    """Python-side aggregate of one chunk's stacked per-iteration metrics (floats, JSON-ready)."""
+    m = jax.device_get(metrics)
+    episodes = float(m["episodes"].sum())
+    out = {"episodes": episodes, "env_steps_chunk": float(m["env_steps"].sum())}
+    if episodes > 0:
+        out["train_return"] = float(m["return_sum"].sum() / episodes)
+        out["train_success"] = float(m["success_sum"].sum() / episodes)
+    trained = m["trained"] > 0
+    for k, v in m.items():
+        if k in ("episodes", "return_sum", "success_sum", "env_steps", "trained"):
+            continue
+        if trained.any():
+            out[k] = float(v[trained].mean())
+    return out

@@ -1,0 +1,119 @@
+"""Networks (flax.linen): MLP, tanh-squashed Gaussian actor, twin critics, and the tanh-Gaussian maths.
+
+Actor and critic take an optional `make_torso`, a zero-argument factory of a module that turns a structured
+input (a pytree) into one feature vector. Each network calls it for itself, so that the actor and each critic
+own their copy (HIDIO's worker needs that for its four embeddings); without one, the input leaves are
+flattened and concatenated.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+def flatten_input(x) -> jax.Array:
+    """Concatenate a pytree's leaves along the last axis (leading axes are batch)."""
+    leaves = jax.tree_util.tree_leaves(x)
+    return jnp.concatenate([leaf.astype(jnp.float32) for leaf in leaves], axis=-1)
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+    out: int | None = None
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h)(x))
+        if self.out is not None:
+            x = nn.Dense(self.out)(x)
+        return x
+
+
+def _features(make_torso: Callable[[], nn.Module] | None, x) -> jax.Array:
+    return make_torso()(x) if make_torso is not None else flatten_input(x)
+
+
+class TanhGaussianActor(nn.Module):
+    """Returns (mean, log_std) of the pre-tanh Gaussian; log_std is clipped, so std is a clipped exp."""
+
+    hidden: Sequence[int]
+    action_dim: int
+    log_std_min: float = -20.0
+    log_std_max: float = 2.0
+    make_torso: Callable[[], nn.Module] | None = None
+
+    @nn.compact
+    def __call__(self, obs) -> tuple[jax.Array, jax.Array]:
+        h = MLP(self.hidden)(_features(self.make_torso, obs))
+        mean = nn.Dense(self.action_dim)(h)
+        log_std = jnp.clip(nn.Dense(self.action_dim)(h), self.log_std_min, self.log_std_max)
+        return mean, log_std
+
+
+class Critic(nn.Module):
+    hidden: Sequence[int]
+    make_torso: Callable[[], nn.Module] | None = None
+
+    @nn.compact
+    def __call__(self, obs, action: jax.Array) -> jax.Array:
+        x = jnp.concatenate([_features(self.make_torso, obs), action], axis=-1)
+        return MLP(self.hidden, out=1)(x)[..., 0]
+
+
+class TwinCritic(nn.Module):
+    """Two independent critics; returns q of shape [2, *batch]."""
+
+    hidden: Sequence[int]
+    make_torso: Callable[[], nn.Module] | None = None
+
+    @nn.compact
+    def __call__(self, obs, action: jax.Array) -> jax.Array:
+        return jnp.stack([Critic(self.hidden, self.make_torso, name=f"q{i}")(obs, action) for i in range(2)])
+
+
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def tanh_gaussian_sample(mean: jax.Array, log_std: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """A reparameterised sample a = tanh(mean + std * eps) and its log-probability (summed over the last axis)."""
+    eps = jax.random.normal(key, mean.shape, mean.dtype)
+    pre = mean + jnp.exp(log_std) * eps
+    return jnp.tanh(pre), tanh_gaussian_log_prob(pre, eps, log_std)
+
+
+def tanh_gaussian_log_prob(pre: jax.Array, eps: jax.Array, log_std: jax.Array) -> jax.Array:
+    """log pi(tanh(pre)) with the tanh change of variables, log(1 - tanh(x)^2) = 2 (log 2 - x - softplus(-2x))."""
+    gauss = -0.5 * jnp.square(eps) - log_std - _HALF_LOG_2PI
+    log_det = 2.0 * (math.log(2.0) - pre - jax.nn.softplus(-2.0 * pre))
+    return jnp.sum(gauss - log_det, axis=-1)
+
+
+def target_entropy(action_dim: int, delta: float, low: float = -1.0, high: float = 1.0) -> float:
+    """sum over dims of [ln(high - low) + ln(delta)] (HIDIO.md section 2): D ln 0.4 for [-1, 1] and delta 0.2."""
+    return float(action_dim * (math.log(high - low) + math.log(delta)))
+
+
+class WorkerTorso(nn.Module):
+    """The worker's option-conditioned input (HIDIO.md section 3): four Linear(embed) embeddings, summed, ReLU.
+
+    Input dict: states [B, K, obs] (newest first, zero padded), actions [B, K, act] (newest first, zero padded),
+    steps_left [B] int in 0..K-1 (a learned embedding of K + 1 rows), option [B, D].
+    """
+
+    embed: int
+    option_length: int
+
+    @nn.compact
+    def __call__(self, x) -> jax.Array:
+        b = x["option"].shape[:-1]
+        h = (nn.Dense(self.embed, name="states")(x["states"].reshape(*b, -1))
+             + nn.Dense(self.embed, name="actions")(x["actions"].reshape(*b, -1))
+             + nn.Embed(self.option_length + 1, self.embed, name="steps_left")(x["steps_left"])
+             + nn.Dense(self.embed, name="option")(x["option"]))
+        return nn.relu(h)

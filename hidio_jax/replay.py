@@ -1,0 +1,149 @@
+"""On-device replay: a ring buffer laid out time-major per env, [rows, num_envs, ...] for every leaf.
+
+Time-major per env means that the consecutive steps of one env are consecutive rows of one column, so a window
+of L steps (HIDIO's option sub-trajectories) is L rows of a column: a cheap gather, never mixing envs. An insert
+writes R rows in place (a ring write under donation, not a copy of the buffer), so its cost does not grow with
+the capacity.
+
+Row bookkeeping: `pos` is the next row to write and `size` the number of valid rows (<= rows). Logical index
+i in [0, size) counts from the oldest valid row; its physical row is (pos - size + i) mod rows.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+
+@flax.struct.dataclass
+class Replay:
+    data: Any  # pytree; every leaf is [rows, num_envs, ...]
+    pos: jax.Array  # int32 scalar
+    size: jax.Array  # int32 scalar
+
+    @property
+    def rows(self) -> int:
+        return jax.tree_util.tree_leaves(self.data)[0].shape[0]
+
+    @property
+    def num_envs(self) -> int:
+        return jax.tree_util.tree_leaves(self.data)[0].shape[1]
+
+
+
+def nbytes(tree) -> int:
+    """Bytes held by a replay pytree (one buffer or several)."""
+    return sum(x.size * x.dtype.itemsize for x in jax.tree_util.tree_leaves(tree))
+
+
+def init(example, rows: int) -> Replay:
+    """An empty buffer of `rows` time rows for a step pytree `example` whose leaves are [num_envs, ...]."""
+    if rows < 1:
+        raise ValueError(f"replay rows must be >= 1, got {rows}")
+    data = jax.tree_util.tree_map(lambda x: jnp.zeros((rows, *x.shape), x.dtype), example)
+    return Replay(data, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+
+
+def insert(replay: Replay, chunk) -> Replay:
+    """Write a chunk whose leaves are [R, num_envs, ...] at the head, wrapping round, oldest rows overwritten."""
+    r = jax.tree_util.tree_leaves(chunk)[0].shape[0]
+    if r > replay.rows:
+        raise ValueError(f"chunk of {r} rows does not fit a replay of {replay.rows} rows")
+    idx = (replay.pos + jnp.arange(r)) % replay.rows
+    data = jax.tree_util.tree_map(lambda buf, x: buf.at[idx].set(x.astype(buf.dtype)), replay.data, chunk)
+    return Replay(data, (replay.pos + r) % replay.rows, jnp.minimum(replay.size + r, replay.rows))
+
+
+def physical_row(replay: Replay, logical: jax.Array) -> jax.Array:
+    return (replay.pos - replay.size + logical) % replay.rows
+
+
+def sample_index(replay: Replay, key: jax.Array, batch: int, length: int = 1) -> tuple[jax.Array, jax.Array]:
+    """Uniform (logical end index, env) pairs whose window of `length` rows lies inside the valid data.
+
+    The window of logical end i is rows i - length + 1 .. i: it never reaches past the write head (nothing newer
+    than i exists in it) or behind the oldest valid row. Needs size >= length (the caller trains only then).
+    """
+    kt, ke = jax.random.split(key)
+    lo = length - 1
+    end = jax.random.randint(kt, (batch,), lo, jnp.maximum(replay.size, lo + 1))
+    env = jax.random.randint(ke, (batch,), 0, replay.num_envs)
+    return end, env
+
+
+def gather(replay: Replay, end: jax.Array, env: jax.Array, length: int | None = None):
+    """Leaves [B, ...] at (end, env), or windows [B, length, ...] whose last entry is the step at `end`."""
+    if length is None:
+        row = physical_row(replay, end)
+        return jax.tree_util.tree_map(lambda x: x[row, env], replay.data)
+    offsets = jnp.arange(length) - (length - 1)  # oldest first
+    rows = physical_row(replay, end[:, None] + offsets[None])
+    return jax.tree_util.tree_map(lambda x: x[rows, env[:, None]], replay.data)
+
+
+def sample(replay: Replay, key: jax.Array, batch: int):
+    """A uniform batch of single steps, leaves [B, ...]."""
+    end, env = sample_index(replay, key, batch)
+    return gather(replay, end, env)
+
+
+def sample_windows(replay: Replay, key: jax.Array, batch: int, length: int):
+    """A uniform batch of windows of `length` consecutive steps of one env, leaves [B, length, ...]."""
+    end, env = sample_index(replay, key, batch, length)
+    return gather(replay, end, env, length)
+
+
+# --- a ring per env, for records that some steps make and others do not (HIDIO's option transitions) ----------
+@flax.struct.dataclass
+class EnvRing:
+    """Leaves [rows, num_envs, ...]; env n writes its own records at its own head pos[n] and holds size[n]."""
+
+    data: Any
+    pos: jax.Array  # int32 [num_envs]
+    size: jax.Array  # int32 [num_envs]
+
+    @property
+    def rows(self) -> int:
+        return jax.tree_util.tree_leaves(self.data)[0].shape[0]
+
+
+def init_env_ring(example, rows: int) -> EnvRing:
+    if rows < 1:
+        raise ValueError(f"replay rows must be >= 1, got {rows}")
+    n = jax.tree_util.tree_leaves(example)[0].shape[0]
+    data = jax.tree_util.tree_map(lambda x: jnp.zeros((rows, *x.shape), x.dtype), example)
+    return EnvRing(data, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+
+
+def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
+    """Append, per env, the rows of a [R, num_envs, ...] chunk where valid [R, num_envs] is set, in time order."""
+    envs = jnp.arange(valid.shape[1])
+
+    def one(r, xs):
+        row, ok = xs
+        ok = ok > 0
+
+        def put(buf, x):
+            keep = buf[r.pos, envs]
+            mask = ok.reshape(ok.shape + (1,) * (x.ndim - 1))
+            return buf.at[r.pos, envs].set(jnp.where(mask, x.astype(buf.dtype), keep))
+
+        data = jax.tree_util.tree_map(put, r.data, row)
+        pos = jnp.where(ok, (r.pos + 1) % ring.rows, r.pos)
+        return EnvRing(data, pos, jnp.where(ok, jnp.minimum(r.size + 1, ring.rows), r.size)), None
+
+    return jax.lax.scan(one, ring, (chunk, valid))[0]
+
+
+def sample_env_ring(ring: EnvRing, key: jax.Array, batch: int):
+    """Uniform over all held records: an env with probability size[n] / sum(size), then a row of it."""
+    ke, kr = jax.random.split(key)
+    total = jnp.maximum(jnp.sum(ring.size), 1)
+    env = jax.random.choice(ke, ring.size.shape[0], (batch,), p=ring.size / total)
+    size = jnp.maximum(ring.size[env], 1)
+    logical = jax.random.randint(kr, (batch,), 0, size)
+    row = (ring.pos[env] - size + logical) % ring.rows
+    return jax.tree_util.tree_map(lambda x: x[row, env], ring.data)

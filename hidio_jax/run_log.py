@@ -1,0 +1,79 @@
+"""A run directory's records: config.json, metrics.jsonl, TensorBoard events (tb/) and curve.png."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from importlib import metadata
+
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "mujoco", "mujoco-mjx", "brax", "orbax-checkpoint")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def write_json_atomic(path: str, payload) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(payload, f, indent=2)
+    os.replace(tmp, path)
+
+
+class RunLog:
+    def __init__(self, run_dir: str, tensorboard: bool = True):
+        self.dir = run_dir
+        os.makedirs(run_dir, exist_ok=True)
+        self._jsonl = open(os.path.join(run_dir, "metrics.jsonl"), "a")
+        self._tb = None
+        if tensorboard:
+            from tensorboardX import SummaryWriter
+
+            self._tb = SummaryWriter(os.path.join(run_dir, "tb"))
+        self.evals: list[dict] = []
+
+    def write(self, record: dict) -> None:
+        self._jsonl.write(json.dumps(record) + "\n")
+        self._jsonl.flush()
+        if self._tb is not None:
+            step = int(record["env_steps"])
+            for k, v in record.items():
+                if k != "env_steps" and isinstance(v, int | float):
+                    self._tb.add_scalar(k, v, step)
+        if "eval_success_rate" in record:
+            self.evals.append(record)
+
+    def plot(self, title: str) -> str | None:
+        if not self.evals:
+            return None
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        steps = [e["env_steps"] for e in self.evals]
+        fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
+        ax[0].plot(steps, [e["eval_success_rate"] for e in self.evals], marker="o")
+        ax[0].set(xlabel="env steps", ylabel="success rate (deterministic)", ylim=(-0.02, 1.02), title=title)
+        ax[1].plot(steps, [e["eval_return_mean"] for e in self.evals], marker="o", color="C1")
+        ax[1].set(xlabel="env steps", ylabel="episode return", title=title)
+        for a in ax:
+            a.grid(alpha=0.3)
+        fig.tight_layout()
+        path = os.path.join(self.dir, "curve.png")
+        fig.savefig(path + ".tmp.png", dpi=100)
+        plt.close(fig)
+        os.replace(path + ".tmp.png", path)
+        return path
+
+    def close(self) -> None:
+        self._jsonl.close()
+        if self._tb is not None:
+            self._tb.close()

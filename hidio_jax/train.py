@@ -1,0 +1,255 @@
+"""Train HIDIO, SAC or SAC + ActRepeat on one of the four MJX tasks: the CLI behind `make train`.
+
+    python -m hidio_jax.train --env kick_ball [--algo hidio] [--steps 5e6] [--seed 0] [--run runs/x]
+                              [--feature state_action] [--k 3] [--shortsighted hard]
+                              [--set loop.num_envs=1024 --set sac.batch_size=4096 ...] [--env-set episode_length=50]
+
+Starts from the paper's per-env config (hidio_jax/config.py), applies the flags, prints the config and the
+replay ratio, then runs jitted chunks of scanned iterations, logging after each and evaluating every
+loop.eval_every env steps. The run directory holds config.json, metrics.jsonl, tb/ (TensorBoard) and curve.png.
+Runs on the GPU when jax sees one, on the CPU otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import sys
+import time
+
+import jax
+
+import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
+from hidio_jax import config as config_lib
+from hidio_jax import replay as rb
+from hidio_jax.evaluate import binomial_ci
+from hidio_jax.experiment import build
+from hidio_jax.loop import summarize
+from hidio_jax.run_log import RunLog, versions, write_json_atomic
+
+
+def parse_sets(items: list[str] | None, flag: str) -> dict[str, str]:
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"{flag} expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _overrides(args) -> dict:
+    overrides = parse_sets(args.set, "--set")
+    named = {"loop.total_steps": args.steps, "loop.seed": args.seed, "loop.num_envs": args.num_envs,
+             "hidio.feature": args.feature, "hidio.option_length": args.k, "hidio.shortsighted": args.shortsighted}
+    overrides.update({k: v for k, v in named.items() if v is not None})
+    return overrides
+
+
+def config_from_args(args) -> config_lib.ExperimentConfig:
+    overrides = _overrides(args)
+    env_overrides = parse_sets(args.env_set, "--env-set")
+    if env_overrides:
+        env_overrides = _typed_env_overrides(args.env, env_overrides)
+    return config_lib.experiment_config(args.env or "kick_ball", args.algo or "hidio", overrides, env_overrides)
+
+
+def _typed_env_overrides(env: str, raw: dict[str, str]) -> dict:
+    cls = envs_mjx.config_class(env)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    out = {}
+    for k, v in raw.items():
+        if k not in fields:
+            raise ValueError(f"unknown env override {k!r} for {cls.__name__}; valid: {sorted(fields)}")
+        out[k] = config_lib._coerce(f"env.{k}", v, fields[k].type)
+    return out
+
+
+def default_run_dir(cfg: config_lib.ExperimentConfig) -> str:
+    return os.path.join("runs", f"{cfg.env}_{cfg.algo}_{datetime.datetime.now():%Y%m%d-%H%M%S}")
+
+
+def describe(cfg: config_lib.ExperimentConfig) -> str:
+    lp = cfg.loop
+    lines = [f"hidio-jax: {cfg.algo} on {cfg.env}  (config {cfg.hash()}, device {jax.devices()[0].device_kind})",
+             json.dumps(cfg.to_dict(), indent=1, default=str),
+             f"replay ratio: {cfg.replay_ratio:.1f} sampled transitions per collected transition "
+             f"({lp.updates_per_iteration} updates x batch {cfg.sac.batch_size} per {lp.num_envs} envs x "
+             f"{lp.rollout_length} steps)",
+             f"replay: {lp.replay_rows} rows x {lp.num_envs} envs; {lp.scan_iterations} iterations "
+             f"({lp.scan_iterations * lp.env_steps_per_iteration} env steps) per jitted call"]
+    return "\n".join(lines)
+
+
+def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, tensorboard: bool = True,
+        resume: bool = False) -> dict:
+    """Train to cfg.loop.total_steps; returns the last evaluation. Python API of `make train`.
+
+    With resume, the state comes from the run dir's latest checkpoint and the run goes on from there: the same
+    iterations, keys and data as a run never stopped."""
+    from hidio_jax import checkpoint as ckpt
+
+    exp = build(cfg)
+    os.makedirs(run_dir, exist_ok=True)
+    write_json_atomic(os.path.join(run_dir, "config.json"),
+                      {**cfg.to_dict(), "config_hash": cfg.hash(), "versions": versions()})
+    print(describe(cfg), flush=True)
+    state = exp.trainer.init(jax.random.PRNGKey(cfg.loop.seed))
+    replay_mb = rb.nbytes(state.replay) / 2**20
+    with_replay = replay_mb <= cfg.loop.checkpoint_replay_max_mb
+    print(f"replay buffer: {replay_mb:.1f} MiB on {jax.devices()[0].platform}; "
+          f"{'saved in' if with_replay else 'left out of'} checkpoints "
+          f"(loop.checkpoint_replay_max_mb={cfg.loop.checkpoint_replay_max_mb})", flush=True)
+    if resume:
+        state, meta = ckpt.restore(run_dir, state, cfg)
+        print(f"resumed from {meta['dir']}/{meta['step']} ({int(state.env_steps)} env steps"
+              f"{'' if meta['with_replay'] else '; its replay was not saved: starting from an empty one'})",
+              flush=True)
+    saver = ckpt.Checkpointer(run_dir, cfg.loop.checkpoint_keep) if cfg.loop.checkpoint_every else None
+    log = RunLog(run_dir, tensorboard=tensorboard)
+
+    steps = int(state.env_steps)
+    every = cfg.loop.eval_every
+    next_eval = 0 if steps == 0 else (steps // every + 1) * every
+    next_save = (steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every if saver else None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.loop.total_steps, initial=steps, unit="step", unit_scale=True, dynamic_ncols=True,
+                   file=sys.stdout)
+    last_eval, t_start = {}, time.perf_counter()
+    try:
+        while steps < cfg.loop.total_steps:
+            t0 = time.perf_counter()
+            state, metrics = exp.trainer.chunk(state)
+            record = summarize(metrics)
+            new_steps = int(state.env_steps)
+            dt = time.perf_counter() - t0
+            record.update(env_steps=new_steps, iterations=int(state.iterations),
+                          env_steps_per_s=(new_steps - steps) / dt, wall_s=time.perf_counter() - t_start)
+            done = new_steps >= cfg.loop.total_steps
+            if new_steps >= next_eval or done:
+                # The eval key depends only on (seed, env steps): a resumed run evaluates as an unbroken one.
+                k_eval = jax.random.fold_in(jax.random.PRNGKey(cfg.loop.seed + 1), new_steps)
+                last_eval = evaluation(exp, state.agent, k_eval)
+                record.update({f"eval_{k}": v for k, v in last_eval.items()})
+                next_eval = (new_steps // every + 1) * every
+                log.plot(f"{cfg.algo} on {cfg.env}")
+            log.write(record)
+            if saver and (new_steps >= next_save or done):
+                saver.save(new_steps, state, cfg, exp.agent.policy_params(state.agent), with_replay)
+                next_save = (new_steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every
+            if bar is not None:
+                bar.update(new_steps - steps)
+                post = {"sps": f"{record['env_steps_per_s']:,.0f}"}
+                if "train_return" in record:
+                    post["ret"] = f"{record['train_return']:.2f}"
+                if last_eval:
+                    post["eval_succ"] = f"{last_eval['success_rate']:.2f}"
+                bar.set_postfix(post)
+            steps = new_steps
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+        if saver:
+            saver.close()
+    print(f"done: {steps} env steps in {time.perf_counter() - t_start:.0f}s; eval success "
+          f"{last_eval.get('success_rate', float('nan')):.3f} (95% CI {last_eval.get('success_ci')}), "
+          f"return {last_eval.get('return_mean', float('nan')):.3f}; run dir {run_dir}", flush=True)
+    return last_eval
+
+
+def resume_config(run_dir: str, args) -> config_lib.ExperimentConfig:
+    """The run's own config; --steps may extend it, any other flag must agree with it."""
+    from hidio_jax import checkpoint as ckpt
+
+    path = os.path.join(run_dir, "config.json")
+    if not os.path.exists(path):
+        raise ValueError(f"--resume {run_dir!r}: no config.json there (not a run directory)")
+    with open(path) as f:
+        saved = json.load(f)
+    cfg = config_lib.from_dict(saved)
+    overrides = _overrides(args)
+    requested = config_lib.apply_overrides(cfg, overrides)
+    if args.env_set:
+        requested = dataclasses.replace(requested, env_overrides=tuple(sorted(
+            {**dict(cfg.env_overrides), **_typed_env_overrides(cfg.env, parse_sets(args.env_set, "--env-set"))}
+            .items())))
+    if args.algo is not None and args.algo != cfg.algo:
+        raise ValueError(f"--resume: the run is {cfg.algo!r}, not --algo {args.algo!r}")
+    if args.env is not None and envs_mjx.canonical_name(args.env) != cfg.env:
+        raise ValueError(f"--resume: the run is on {cfg.env!r}, not --env {args.env!r}")
+    diffs = ckpt.config_differences(cfg.to_dict(), requested.to_dict())
+    if diffs:
+        raise ValueError("--resume: these flags conflict with the run's config: "
+                         + "; ".join(f"{k}={b!r} (the run has {a!r})" for k, a, b in diffs))
+    requested.validate()
+    return requested
+
+
+def evaluation(exp, agent_state, key) -> dict:
+    m = jax.device_get(exp.evaluate(agent_state, key))
+    n = exp.config.loop.eval_episodes
+    lo, hi = binomial_ci(float(m["success"].sum()), n)
+    return {"success_rate": float(m["success_rate"]), "success_ci": [round(lo, 4), round(hi, 4)],
+            "return_mean": float(m["return_mean"]), "return_std": float(m["return_std"]),
+            "episode_length": float(m["episode_length"]), "episodes": n}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m hidio_jax.train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default=None,
+                   help=f"one of {list(envs_mjx.NAMES)} (or goaltask, kickball); default kick_ball")
+    p.add_argument("--algo", default=None, help=f"one of {list(config_lib.ALGOS)}; default hidio")
+    p.add_argument("--steps", type=float, default=None, help="env steps to train (default: the paper's budget)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: the paper's)")
+    p.add_argument("--feature", default=None, help="HIDIO discriminator feature (default state_action)")
+    p.add_argument("--k", type=int, default=None, help="HIDIO option length K (default 3)")
+    p.add_argument("--shortsighted", default=None, help="HIDIO worker discount: hard or soft")
+    p.add_argument("--run", default=None, help="run directory (default runs/<env>_<algo>_<time>)")
+    p.add_argument("--resume", default=None, metavar="RUN_DIR",
+                   help="continue that run from its latest checkpoint, with its own config (--steps may extend it)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="any config field, e.g. sac.batch_size=512")
+    p.add_argument("--env-set", action="append", metavar="KEY=VALUE",
+                   help="a task config field, e.g. episode_length=50")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.steps is not None:
+        args.steps = int(args.steps)
+    from hidio_jax.checkpoint import CheckpointError
+
+    try:
+        if args.resume:
+            if args.run and os.path.abspath(args.run) != os.path.abspath(args.resume):
+                raise ValueError(f"--resume {args.resume!r} continues in its own directory, not --run {args.run!r}")
+            cfg, run_dir = resume_config(args.resume, args), args.resume
+        else:
+            cfg = config_from_args(args)
+            run_dir = args.run or default_run_dir(cfg)
+            if os.path.exists(os.path.join(run_dir, "config.json")):
+                raise ValueError(f"{run_dir!r} holds a run already: continue it with --resume {run_dir}, "
+                                 "or choose another --run")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        run(cfg, run_dir, progress=not args.no_progress, resume=bool(args.resume))
+    except CheckpointError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

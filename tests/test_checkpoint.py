@@ -1,0 +1,140 @@
+"""`python -m hidio_jax.train` end to end (SAC + ActRepeat, in subprocesses) and its checkpoints: a run killed with
+SIGKILL and resumed is the same run as one never stopped; the run dir holds what the README says; the policy
+restores alone for evaluation; bad paths, damaged checkpoints and other configs are refused with clear errors."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+import pytest
+
+from hidio_jax import checkpoint as ckpt
+from hidio_jax import config as config_lib
+from hidio_jax import eval_checkpoint
+from hidio_jax.experiment import build
+
+CHUNK = 4 * 5 * 3 * 6  # env steps per jitted call: 4 envs x 5 agent steps x action repeat 3 x 6 iterations
+N = 4  # chunks before the kill; the runs go to 2N
+ARGS = [
+    "--env", "reacher", "--algo", "sac_actrepeat", "--num-envs", "4", "--env-set", "episode_length=15",
+    "--no-progress",
+    "--set", "loop.rollout_length=5", "--set", "loop.updates_per_iteration=3", "--set", "sac.batch_size=16",
+    "--set", "sac.hidden=16,16", "--set", "loop.warmup_steps=60", "--set", f"loop.log_every={CHUNK}",
+    "--set", f"loop.checkpoint_every={CHUNK}", "--set", "loop.checkpoint_keep=20",
+    "--set", "loop.eval_every=1000000", "--set", "loop.eval_episodes=2", "--set", "loop.replay_size=800",
+]
+
+
+def _cli(run, steps, extra=()):
+    cmd = [sys.executable, "-m", "hidio_jax.train", *ARGS, "--steps", str(steps), "--run", str(run), *extra]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ckpt")
+    full, cut = root / "full", root / "cut"
+    a = _cli(full, 2 * N * CHUNK)
+    b = _cli(cut, 2 * N * CHUNK)
+    target = cut / "checkpoints" / str(N * CHUNK)
+    deadline = time.time() + 600
+    while not target.exists() and b.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert target.exists(), b.communicate()[0][-3000:]
+    b.send_signal(signal.SIGKILL)  # no clean exit: whatever was being written stays half written
+    b.wait()
+    out_a = a.communicate()[0]
+    assert a.returncode == 0, out_a[-3000:]
+    _template.out = out_a
+    latest_before = ckpt.latest_step(str(cut))
+    assert latest_before < 2 * N * CHUNK, "the killed run must not have finished"
+    r = subprocess.run([sys.executable, "-m", "hidio_jax.train", "--resume", str(cut), "--no-progress"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert f"resumed from {cut / 'checkpoints'}/{latest_before}" in r.stdout
+    return full, cut
+
+
+def _template():
+    cfg = config_lib.from_dict(json.loads(open(_template.run / "config.json").read()))
+    exp = build(cfg)
+    return exp, exp.trainer.init(jax.random.PRNGKey(0)), cfg
+
+
+def test_resumed_run_is_the_same_run(runs):
+    full, cut = runs
+    _template.run = full
+    exp, template, cfg = _template()
+    final = 2 * N * CHUNK
+    a, _ = ckpt.restore(str(full / "checkpoints" / str(final)), template, cfg)
+    b, _ = ckpt.restore(str(cut / "checkpoints" / str(final)), template, cfg)
+    assert int(a.env_steps) == int(b.env_steps) == final
+    la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
+    assert len(la) == len(lb)
+    for x, y in zip(la, lb, strict=True):
+        # The same compiled program on the same inputs: equal up to float rounding (CPU runs are bitwise equal).
+        np.testing.assert_allclose(np.asarray(x, np.float64), np.asarray(y, np.float64), rtol=1e-6, atol=1e-7)
+
+
+def test_run_dir_holds_config_metrics_curve_and_tensorboard(runs):
+    full, cut = runs
+    assert "replay ratio: 2.4" in _template.out  # 3 updates x batch 16 / (4 envs x 5 agent steps)
+    assert {"config.json", "metrics.jsonl", "curve.png", "tb", "checkpoints"} <= set(os.listdir(full))
+    cfg = json.loads((full / "config.json").read_text())
+    assert cfg["algo"] == "sac_actrepeat" and cfg["loop"]["action_repeat"] == 3 and "versions" in cfg
+    records = [json.loads(line) for line in (full / "metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in records] == [CHUNK * (i + 1) for i in range(2 * N)]
+    assert any("critic_loss" in r for r in records) and "eval_success_rate" in records[-1]
+    # The killed run logged its first chunks, the resumed one the rest, from where the checkpoint was.
+    cut_steps = [json.loads(line)["env_steps"] for line in (cut / "metrics.jsonl").read_text().splitlines()]
+    assert cut_steps[-1] == 2 * N * CHUNK and set(cut_steps) == {CHUNK * (i + 1) for i in range(2 * N)}
+
+
+def test_eval_restores_the_policy_alone_and_writes_eval_json(runs, capsys):
+    full, _ = runs
+    assert eval_checkpoint.main(["--ckpt", str(full), "--episodes", "4"]) == 0
+    result = json.loads((full / "eval.json").read_text())
+    assert result["episodes"] == 4 and result["env"] == "reacher" and result["env_steps"] == 2 * N * CHUNK
+    assert 0.0 <= result["success_ci95"][0] <= result["success_rate"] <= result["success_ci95"][1] <= 1.0
+    assert "95% CI" in capsys.readouterr().out
+
+
+def test_bad_paths_and_damaged_or_foreign_checkpoints_are_refused(runs, tmp_path, capsys):
+    full, _ = runs
+    assert eval_checkpoint.main(["--ckpt", str(tmp_path / "nothing"), "--episodes", "2"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+    damaged = tmp_path / "damaged"
+    shutil.copytree(full, damaged)
+    step = damaged / "checkpoints" / str(ckpt.latest_step(str(damaged)))
+    for root, _, files in os.walk(step / "policy"):
+        for f in files:
+            open(os.path.join(root, f), "wb").close()  # truncated to nothing
+    assert eval_checkpoint.main(["--ckpt", str(step), "--episodes", "2"]) == 2
+    assert "could not be restored" in capsys.readouterr().err
+
+    _template.run = full
+    _, template, cfg = _template()
+    other = config_lib.apply_overrides(cfg, {"sac.hidden": (32, 32)})
+    with pytest.raises(ckpt.CheckpointError, match=r"sac.hidden: checkpoint \[16, 16\], requested \[32, 32\]"):
+        ckpt.restore(str(full), template, other)
+
+
+def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):
+    from hidio_jax import train
+
+    full, _ = runs
+    assert train.main(["--resume", str(full), "--set", "sac.batch_size=32"]) == 2
+    assert "sac.batch_size=32 (the run has 16)" in capsys.readouterr().err
+    assert train.main(["--resume", str(full), "--set", "loop.num_envs=0"]) == 2
+    assert "num_envs" in capsys.readouterr().err
+    assert train.main(["--resume", str(full), "--env", "pusher"]) == 2
+    assert "the run is on 'reacher'" in capsys.readouterr().err
+    assert train.main([*ARGS, "--run", str(full)]) == 2
+    assert "holds a run already" in capsys.readouterr().err

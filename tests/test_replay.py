@@ -1,0 +1,65 @@
+"""The time-major ring buffer: wrap-around, logical order, windows that never cross the write head or another env,
+uniform sampling."""
+
+import collections
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hidio_jax import replay as rb
+
+N_ENVS = 2
+
+
+def _chunk(t0, r):
+    """Rows t0 .. t0+r-1; each entry holds (time, env) so that a gathered value says where it came from."""
+    t = jnp.arange(t0, t0 + r)[:, None] * jnp.ones((1, N_ENVS), jnp.int32)
+    env = jnp.ones((r, 1), jnp.int32) * jnp.arange(N_ENVS)[None]
+    return {"t": t, "env": env, "x": jnp.stack([t, env], -1).astype(jnp.float32)}
+
+
+def _filled(rows, inserts, r=2):
+    buf = rb.init(jax.tree_util.tree_map(lambda x: x[0], _chunk(0, 1)), rows)
+    for i in range(inserts):
+        buf = rb.insert(buf, _chunk(i * r, r))
+    return buf
+
+
+def test_insert_wraps_round_and_overwrites_oldest():
+    buf = _filled(rows=5, inserts=3)  # times 0..5 into 5 rows: time 0 overwritten by time 5
+    assert int(buf.size) == 5 and int(buf.pos) == 1
+    np.testing.assert_array_equal(buf.data["t"][:, 0], [5, 1, 2, 3, 4])
+    logical = rb.gather(buf, jnp.arange(5), jnp.zeros(5, jnp.int32))
+    np.testing.assert_array_equal(logical["t"], [1, 2, 3, 4, 5])  # oldest first
+
+
+def test_insert_larger_than_buffer_is_refused():
+    buf = rb.init({"t": jnp.zeros(N_ENVS)}, 3)
+    with pytest.raises(ValueError, match="does not fit"):
+        rb.insert(buf, {"t": jnp.zeros((4, N_ENVS))})
+
+
+@pytest.mark.parametrize("inserts", [2, 3, 7])  # partly full, just wrapped, wrapped several times
+def test_windows_are_consecutive_steps_of_one_env(inserts):
+    buf = _filled(rows=5, inserts=inserts)
+    w = jax.jit(rb.sample_windows, static_argnums=(2, 3))(buf, jax.random.PRNGKey(inserts), 512, 3)
+    t, env = np.asarray(w["t"]), np.asarray(w["env"])
+    assert t.shape == (512, 3)
+    np.testing.assert_array_equal(np.diff(t, axis=1), 1)  # crossing the head would jump from newest to oldest
+    assert (env == env[:, :1]).all()  # never mixes envs
+    newest = 2 * inserts - 1
+    oldest = max(0, newest - int(buf.size) + 1)
+    assert t.min() >= oldest and t.max() <= newest
+    assert t[:, -1].min() == oldest + 2  # every valid end is reachable, and only those
+    assert t[:, -1].max() == newest
+
+
+def test_sampling_is_uniform_over_valid_steps_and_envs():
+    buf = _filled(rows=5, inserts=4)  # valid times 3..7 (5 rows) x 2 envs = 10 cells
+    s = jax.jit(rb.sample, static_argnums=2)(buf, jax.random.PRNGKey(0), 20000)
+    counts = collections.Counter(zip(np.asarray(s["t"]).tolist(), np.asarray(s["env"]).tolist(), strict=True))
+    assert set(counts) == {(t, e) for t in range(3, 8) for e in range(N_ENVS)}
+    # Expected 2000 per cell, binomial std about 42: a 7-sigma band.
+    assert all(1700 < c < 2300 for c in counts.values()), counts

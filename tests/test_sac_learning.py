@@ -1,0 +1,84 @@
+"""Flat SAC learns: on a dense-reward Reacher (reward -distance + the sparse hit), across 2 seeds, the deterministic
+policy ends far above a uniformly random one. The same compiled training chunk serves both seeds: the trace-count
+check (a run compiles its training step once) rides on it."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hidio_jax import config as config_lib
+from hidio_jax.experiment import build
+from hidio_jax.loop import TRACE_COUNTS
+
+STEPS = 48_000
+OVERRIDES = {
+    "loop.num_envs": 32, "loop.rollout_length": 10, "loop.updates_per_iteration": 50, "loop.warmup_steps": 2000,
+    "loop.iterations_per_call": 25, "loop.replay_size": 64_000, "loop.eval_episodes": 16,
+    "sac.batch_size": 128, "sac.hidden": (64, 64), "sac.learning_rate": 1e-3, "sac.tau": 0.005,
+    # alpha starts at e^-3: with per-step rewards near 1, alpha = 1 would drown them for the first updates.
+    "sac.init_log_alpha": -3.0,
+}
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    cfg = config_lib.experiment_config("reacher", "sac", OVERRIDES,
+                                       env_overrides={"distance_reward": 1.0, "episode_length": 50})
+    return build(cfg)
+
+
+def _random_policy_return(exp, key):
+    """Deterministic-eval protocol, uniform random actions: the bar a learner must clear."""
+    import envs_mjx
+
+    benv = envs_mjx.AutoResetBatchEnv(exp.env, 16)
+
+    def run(key):
+        k0, k1 = jax.random.split(key)
+        s = benv.reset(k0)
+
+        def body(s, k):
+            s = benv.step(s, jax.random.uniform(k, (16, exp.env.action_size), minval=-1, maxval=1))
+            return s, s.reward
+
+        _, r = jax.lax.scan(body, s, jax.random.split(k1, exp.env.episode_length))
+        return r.sum(0).mean()
+
+    return float(jax.jit(run)(key))
+
+
+def test_sac_beats_random_on_dense_reacher_across_seeds_and_compiles_once(experiment):
+    exp = experiment
+    random_return = _random_policy_return(exp, jax.random.PRNGKey(123))
+    before = TRACE_COUNTS["chunk"]
+    finals = []
+    for seed in (0, 1):
+        state = exp.trainer.init(jax.random.PRNGKey(seed))
+        while int(state.env_steps) < STEPS:
+            state, metrics = exp.trainer.chunk(state)
+        assert np.all(np.isfinite(jax.device_get(metrics["critic_loss"])))
+        ev = exp.evaluate(state.agent, jax.random.PRNGKey(100 + seed))
+        finals.append(float(ev["return_mean"]))
+    assert TRACE_COUNTS["chunk"] - before == 1, "the training chunk was traced more than once"
+    # Random play scores about -55 over 50 steps (about 1.1 m from the goal on average); a policy that reaches and
+    # holds the goal scores above 0. A margin of 30 is far outside seed noise of either.
+    for r in finals:
+        assert r > random_return + 30.0, (finals, random_return)
+
+
+def test_replay_holds_what_the_loop_collected(experiment):
+    exp = experiment
+    state = exp.trainer.init(jax.random.PRNGKey(7))
+    state, _ = exp.trainer.chunk(state)
+    lp = exp.config.loop
+    collected = lp.rollout_length * lp.iterations_per_call
+    assert int(state.replay.size) == collected
+    data = jax.device_get(state.replay.data)
+    # Within an episode the next observation of row t is the observation of row t + 1, for every env; at the
+    # time limit (every 50 steps, all envs at once) it is the true last observation, not the reset one.
+    same = np.all(np.isclose(data["next_obs"][:collected - 1], data["obs"][1:collected]), axis=-1)
+    boundary = (np.arange(1, collected) % exp.env.episode_length) == 0
+    assert np.all(same[~boundary]) and not np.any(same[boundary])
+    assert not np.any(data["termination"][:collected])
+    assert jnp.all(jnp.isfinite(state.replay.data["obs"]))

@@ -1,0 +1,70 @@
+"""Config errors and defaults, SAC + ActRepeat semantics, and the CLI's refusal of bad values. (The CLI's end-to-end
+run, with checkpoints and resume, is in test_checkpoint.py.)"""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs_mjx
+from hidio_jax import config as config_lib
+from hidio_jax import train
+
+
+def test_paper_defaults_and_replay_ratio():
+    cfg = config_lib.experiment_config("kickball", "sac")
+    assert cfg.env == "kick_ball" and cfg.sac.gamma == 0.995 and cfg.sac.batch_size == 1024
+    assert cfg.loop.rollout_length == 100 and cfg.sac.target_update_period == 100
+    assert cfg.replay_ratio == pytest.approx(100 * 1024 / (10 * 100))
+    assert config_lib.experiment_config("pusher", "sac_actrepeat").loop.action_repeat == 3
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(env="cartpole", algo="sac"), "unknown env"),
+    (dict(env="pusher", algo="ppo"), "unknown algo"),
+    (dict(env="pusher", algo="sac", overrides={"sac.batchsize": 3}), "unknown config key 'sac.batchsize'"),
+    (dict(env="pusher", algo="sac", overrides={"sac.batch_size": "many"}), "cannot read 'many'"),
+    (dict(env="pusher", algo="hidio", overrides={"hidio.option_length": 0}), "option_length"),
+    (dict(env="pusher", algo="hidio", overrides={"hidio.option_dim": 0}), "option_dim"),
+    (dict(env="pusher", algo="sac", overrides={"loop.replay_size": 10}), "replay_size"),
+    (dict(env="pusher", algo="sac", env_overrides={"goal_radius": 1.0}), "unknown override"),
+])
+def test_bad_config_is_refused_with_the_valid_choices(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        config_lib.experiment_config(**kwargs)
+
+
+def test_config_round_trips_through_json():
+    cfg = config_lib.experiment_config("reacher", "sac", {"sac.hidden": "64,64"}, {"episode_length": 20})
+    back = config_lib.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert back == cfg and back.hash() == cfg.hash()
+
+
+def test_action_repeat_holds_sums_and_stops_at_the_episode_end():
+    # Episode of 10 env steps, repeat 3: agent steps make 3, 3, 3, then 1 env step, which ends the episode.
+    env = envs_mjx.make("reacher", episode_length=10)
+    benv = envs_mjx.ActionRepeatBatchEnv(envs_mjx.AutoResetBatchEnv(env, 2), 3)
+    step = jax.jit(benv.step)
+    state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
+    action = jnp.full((2, 7), 0.5)
+    rewards = []
+    for _ in range(4):
+        state = step(state, action)
+        rewards.append(np.asarray(state.reward))
+    steps = np.asarray(state.info["env_steps"])
+    np.testing.assert_array_equal(steps, [1, 1])
+    np.testing.assert_array_equal(np.asarray(state.done), [1, 1])
+    np.testing.assert_array_equal(np.asarray(state.info["truncation"]), [1, 1])
+    np.testing.assert_array_equal(np.asarray(state.info["final_length"]), [10, 10])
+    np.testing.assert_allclose(np.sum(rewards, axis=0), np.asarray(state.info["final_return"]), rtol=1e-5)
+    # The returned observation is the next episode's reset one (reacher starts at rest, joints at 0); the
+    # true last observation is kept for bootstrapping.
+    np.testing.assert_array_equal(np.asarray(state.obs)[:, :7], 0.0)
+    assert np.all(np.abs(np.asarray(state.info["final_obs"])[:, :7]) > 0)
+
+
+def test_train_cli_bad_value_exits_2_with_message(capsys):
+    assert train.main(["--env", "pusher", "--algo", "sac", "--set", "loop.num_envs=0"]) == 2
+    assert "num_envs must be > 0" in capsys.readouterr().err
