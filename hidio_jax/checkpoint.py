@@ -110,7 +110,9 @@ def read_meta(path: str) -> dict:
     except Exception as e:  # orbax raises many types for a damaged directory
         raise CheckpointError(f"checkpoint {ckpt_dir}/{step} is unreadable or incomplete ({type(e).__name__}: "
                               f"{e}); use an earlier step or start again") from None
-    return {**out["meta"], "step": step, "dir": ckpt_dir}
+    meta = {**out["meta"], "step": step, "dir": ckpt_dir}
+    check_versions(meta)
+    return meta
 
 
 # Fields that do not change what a run computes (how far it goes, how often Python logs, evaluates or saves):
@@ -126,6 +128,25 @@ def identity(cfg_dict: dict) -> dict:
 def config_differences(saved: dict, requested: dict) -> list[tuple[str, Any, Any]]:
     norm = lambda d: json.loads(json.dumps(identity(d)))  # noqa: E731  (tuples and lists compare alike)
     return _diff(norm(saved), norm(requested))
+
+
+def check_versions(meta: dict) -> None:
+    """Refuse a checkpoint written by a newer orbax-checkpoint than this one (its format may be unreadable here),
+    or by another major version of jax or flax (their pytree layouts may differ)."""
+    saved, here = meta.get("versions") or {}, versions()
+
+    def mm(v):
+        return tuple(int(x) for x in str(v).split(".")[:2]) if v else None
+
+    problems = []
+    if mm(saved.get("orbax-checkpoint")) and mm(saved["orbax-checkpoint"]) > mm(here["orbax-checkpoint"]):
+        problems.append(f"orbax-checkpoint {saved['orbax-checkpoint']} (here {here['orbax-checkpoint']})")
+    for name in ("jax", "flax"):
+        if mm(saved.get(name)) and mm(here.get(name)) and mm(saved[name])[0] != mm(here[name])[0]:
+            problems.append(f"{name} {saved[name]} (here {here[name]})")
+    if problems:
+        raise CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} was written with incompatible libraries: "
+                              + ", ".join(problems) + "; restore it with those versions")
 
 
 def check_compatible(meta: dict, cfg: config_lib.ExperimentConfig) -> None:
@@ -176,3 +197,37 @@ def restore_policy(path: str, template):
         raise CheckpointError(f"the policy of checkpoint {meta['dir']}/{meta['step']} could not be restored "
                               f"({type(e).__name__}: {e})") from None
     return _unflat(template, out["policy"]), meta
+
+
+def checkpoint_cli(prog: str, doc: str, count: str, default: int, out_help: str, argv=None):
+    """The argument parser that every checkpoint-reading command shares: --ckpt, a count (--episodes, --options),
+    --seed, --out. Exits with status 2, naming the value, when the count is below 1."""
+    import argparse
+    import sys
+
+    p = argparse.ArgumentParser(prog=prog, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--ckpt", required=True, help="a run directory (its latest checkpoint) or one step directory")
+    p.add_argument(f"--{count}", type=int, default=default)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help=out_help)
+    args = p.parse_args(argv)
+    if getattr(args, count) < 1:
+        print(f"error: --{count} must be >= 1, got {getattr(args, count)}", file=sys.stderr)
+        raise SystemExit(2)
+    return args
+
+
+def run_dir_of(checkpoint: str) -> str:
+    """<run>/checkpoints/<step> -> <run>."""
+    return os.path.dirname(os.path.dirname(checkpoint.rstrip("/")))
+
+
+def or_exit(fn, *args):
+    """fn(*args), or a one-line error and SystemExit(2) on a CheckpointError (never a crash trace)."""
+    import sys
+
+    try:
+        return fn(*args)
+    except CheckpointError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None

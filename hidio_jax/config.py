@@ -65,7 +65,7 @@ class LoopConfig:
     action_repeat: int = 1
     iterations_per_call: int = 0  # iterations scanned per jitted call; 0: derived from log_every
     log_every: int = 50_000
-    eval_every: int = 250_000
+    eval_every: int = 250_000  # env steps between evaluations (and one at the end); 0: none
     eval_episodes: int = 50
     checkpoint_every: int = 500_000  # env steps between checkpoints (and one at the end); 0: none
     checkpoint_keep: int = 3
@@ -74,9 +74,9 @@ class LoopConfig:
 
     def validate(self) -> None:
         _positive(self, "num_envs", "rollout_length", "replay_size", "total_steps", "action_repeat", "log_every",
-                  "eval_every", "eval_episodes", "checkpoint_keep")
+                  "eval_episodes", "checkpoint_keep")
         for name in ("updates_per_iteration", "warmup_steps", "iterations_per_call", "checkpoint_every",
-                     "checkpoint_replay_max_mb"):
+                     "checkpoint_replay_max_mb", "eval_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"loop.{name} must be >= 0, got {getattr(self, name)}")
         if self.replay_rows < self.rollout_length:

@@ -10,7 +10,6 @@ next to the checkpoints (or to --out).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -49,22 +48,10 @@ def evaluate_checkpoint(path: str, episodes: int, seed: int = 0) -> dict:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hidio_jax.eval_checkpoint", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--ckpt", required=True, help="a run directory (latest checkpoint) or one step directory")
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None, help="where to write eval.json (default: beside the checkpoints)")
-    args = p.parse_args(argv)
-    if args.episodes < 1:
-        print(f"error: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
-        return 2
-    try:
-        result = evaluate_checkpoint(args.ckpt, args.episodes, args.seed)
-    except ckpt.CheckpointError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    out = args.out or os.path.join(os.path.dirname(result["checkpoint"].rstrip("/").rsplit("/", 1)[0]), "eval.json")
+    args = ckpt.checkpoint_cli("python -m hidio_jax.eval_checkpoint", __doc__, "episodes", 100,
+                               "where to write eval.json (default: the run directory)", argv)
+    result = ckpt.or_exit(evaluate_checkpoint, args.ckpt, args.episodes, args.seed)
+    out = args.out or os.path.join(ckpt.run_dir_of(result["checkpoint"]), "eval.json")
     write_json_atomic(out, result)
     lo, hi = result["success_ci95"]
     print(f"{result['algo']} on {result['env']} at {result['env_steps']} env steps, {args.episodes} episodes: "

@@ -61,27 +61,35 @@ def binomial_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def make_option_rollout(env: envs_mjx.MjxEnv, agent, num_envs: int, steps: int | None = None):
+def make_option_rollout(env: envs_mjx.MjxEnv, agent, num_envs: int, steps: int | None = None,
+                        same_start: bool = False):
     """A jitted `rollout(agent_state, options [num_envs, D], key)` that holds each env's option for a whole episode
-    (the worker deterministic, the clock still cycling every K steps), for option pictures and option checks.
-    Returns obs [T + 1, N, obs] (the first episode only: no reset inside), actions [T, N, act], and the env
-    states' pipeline data [T + 1] for plotting positions."""
-    benv = envs_mjx.AutoResetBatchEnv(env, num_envs)
+    (the worker deterministic, the clock still cycling every K steps), for option pictures and option checks;
+    with same_start, from one initial state. No autoreset: the last state of an episode is kept (an env that
+    terminates early keeps stepping, and plots cut it at its first done).
+    Returns obs [T + 1, N, obs], actions [T, N, act], body and site positions xpos / site_xpos [T + 1, N, n, 3]
+    and done [T, N]."""
     steps = steps or env.episode_length
+    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
 
     def rollout(agent_state, options, key):
-        state = benv.reset(key)
+        keys = jax.random.split(key, num_envs)
+        state = reset(jnp.broadcast_to(keys[:1], keys.shape) if same_start else keys)
         carry = agent.init_carry(num_envs)
 
         def body(c, _):
             s, carry = c
             action, carry = agent.act(agent_state, carry, s.obs, key, False, deterministic=True, option=options)
-            nxt = benv.step(s, action)
-            carry, _ = agent.observe(carry, s.obs, action, nxt)
-            return (nxt, carry), (nxt.info["final_obs"], action, nxt.pipeline_state.qpos, nxt.done)
+            nxt = step(s, action)
+            seen = nxt.replace(info={**nxt.info, "termination": nxt.done, "final_obs": nxt.obs})
+            carry, _ = agent.observe(carry, s.obs, action, seen)
+            d = nxt.pipeline_state
+            return (nxt, carry), (nxt.obs, action, d.xpos, d.site_xpos, nxt.done)
 
-        (_, _), (obs, actions, qpos, done) = jax.lax.scan(body, (state, carry), None, length=steps)
+        (_, _), (obs, actions, xpos, site_xpos, done) = jax.lax.scan(body, (state, carry), None, length=steps)
+        d0 = state.pipeline_state
         return {"obs": jnp.concatenate([state.obs[None], obs]), "actions": actions,
-                "qpos": jnp.concatenate([state.pipeline_state.qpos[None], qpos]), "done": done}
+                "xpos": jnp.concatenate([d0.xpos[None], xpos]),
+                "site_xpos": jnp.concatenate([d0.site_xpos[None], site_xpos]), "done": done}
 
     return jax.jit(rollout)

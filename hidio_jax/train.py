@@ -113,7 +113,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
 
     steps = int(state.env_steps)
     every = cfg.loop.eval_every
-    next_eval = 0 if steps == 0 else (steps // every + 1) * every
+    next_eval = None if not every else (0 if steps == 0 else (steps // every + 1) * every)
     next_save = (steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every if saver else None
     bar = None
     if progress:
@@ -132,7 +132,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
             record.update(env_steps=new_steps, iterations=int(state.iterations),
                           env_steps_per_s=(new_steps - steps) / dt, wall_s=time.perf_counter() - t_start)
             done = new_steps >= cfg.loop.total_steps
-            if new_steps >= next_eval or done:
+            if next_eval is not None and (new_steps >= next_eval or done):
                 # The eval key depends only on (seed, env steps): a resumed run evaluates as an unbroken one.
                 k_eval = jax.random.fold_in(jax.random.PRNGKey(cfg.loop.seed + 1), new_steps)
                 last_eval = evaluation(exp, state.agent, k_eval)

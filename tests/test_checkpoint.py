@@ -2,6 +2,7 @@
 SIGKILL and resumed is the same run as one never stopped; the run dir holds what the README says; the policy
 restores alone for evaluation; bad paths, damaged checkpoints and other configs are refused with clear errors."""
 
+import dataclasses
 import json
 import os
 import shutil
@@ -27,8 +28,16 @@ ARGS = [
     "--set", "loop.rollout_length=5", "--set", "loop.updates_per_iteration=3", "--set", "sac.batch_size=16",
     "--set", "sac.hidden=16,16", "--set", "loop.warmup_steps=60", "--set", f"loop.log_every={CHUNK}",
     "--set", f"loop.checkpoint_every={CHUNK}", "--set", "loop.checkpoint_keep=20",
-    "--set", "loop.eval_every=1000000", "--set", "loop.eval_episodes=2", "--set", "loop.replay_size=800",
+    "--set", "loop.eval_every=0", "--set", "loop.replay_size=800",
 ]
+
+
+def _code(main, argv):
+    """Exit status of a CLI's main: its return value, or the code it exits with."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return e.code
 
 
 def _cli(run, steps, extra=()):
@@ -77,20 +86,55 @@ def test_resumed_run_is_the_same_run(runs):
     assert int(a.env_steps) == int(b.env_steps) == final
     la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
     assert len(la) == len(lb)
-    for x, y in zip(la, lb, strict=True):
-        # The same compiled program on the same inputs: equal up to float rounding (CPU runs are bitwise equal).
-        np.testing.assert_allclose(np.asarray(x, np.float64), np.asarray(y, np.float64), rtol=1e-6, atol=1e-7)
+    for x, y in zip(la, lb, strict=True):  # params, targets, optimiser states, keys, env state, replay: bitwise
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    # The metrics of every chunk after the kill are those of the unbroken run, bit for bit (timings aside).
+    def records(run):
+        out = {}
+        for line in (run / "metrics.jsonl").read_text().splitlines():
+            r = json.loads(line)
+            out[r["env_steps"]] = {k: v for k, v in r.items() if k not in ("env_steps_per_s", "wall_s")}
+        return out
+
+    ra, rb = records(full), records(cut)
+    assert ra.keys() == rb.keys()
+    for step in ra:
+        assert ra[step] == rb[step], step
+    # And the same evaluation from both.
+    ea = exp.evaluate(a.agent, jax.random.PRNGKey(3))
+    eb = exp.evaluate(b.agent, jax.random.PRNGKey(3))
+    for k in ea:
+        np.testing.assert_array_equal(np.asarray(ea[k]), np.asarray(eb[k]))
 
 
-def test_run_dir_holds_config_metrics_curve_and_tensorboard(runs):
+def test_a_save_cut_short_leaves_the_last_complete_checkpoint(runs, tmp_path):
+    """orbax writes a step under a temporary name and renames it when complete; a kill mid-save leaves that
+    temporary directory behind, half written. Here one is made by hand: the latest complete step still restores."""
+    full, _ = runs
+    run = tmp_path / "run"
+    shutil.copytree(full, run)
+    last = ckpt.latest_step(str(run))
+    half = run / "checkpoints" / f"{last + CHUNK}.orbax-checkpoint-tmp-1234"
+    shutil.copytree(run / "checkpoints" / str(last), half)
+    for root, _, files in os.walk(half / "state"):
+        for f in files[: len(files) // 2]:
+            open(os.path.join(root, f), "wb").close()
+    assert ckpt.latest_step(str(run)) == last
+    _template.run = full
+    _, template, cfg = _template()
+    state, meta = ckpt.restore(str(run), template, cfg)
+    assert meta["step"] == last and int(state.env_steps) == last
+
+
+def test_run_dir_holds_config_metrics_and_tensorboard(runs):
     full, cut = runs
     assert "replay ratio: 2.4" in _template.out  # 3 updates x batch 16 / (4 envs x 5 agent steps)
-    assert {"config.json", "metrics.jsonl", "curve.png", "tb", "checkpoints"} <= set(os.listdir(full))
+    assert {"config.json", "metrics.jsonl", "tb", "checkpoints"} <= set(os.listdir(full))
     cfg = json.loads((full / "config.json").read_text())
     assert cfg["algo"] == "sac_actrepeat" and cfg["loop"]["action_repeat"] == 3 and "versions" in cfg
     records = [json.loads(line) for line in (full / "metrics.jsonl").read_text().splitlines()]
     assert [r["env_steps"] for r in records] == [CHUNK * (i + 1) for i in range(2 * N)]
-    assert any("critic_loss" in r for r in records) and "eval_success_rate" in records[-1]
+    assert any("critic_loss" in r for r in records) and not any("eval_success_rate" in r for r in records)
     # The killed run logged its first chunks, the resumed one the rest, from where the checkpoint was.
     cut_steps = [json.loads(line)["env_steps"] for line in (cut / "metrics.jsonl").read_text().splitlines()]
     assert cut_steps[-1] == 2 * N * CHUNK and set(cut_steps) == {CHUNK * (i + 1) for i in range(2 * N)}
@@ -107,7 +151,7 @@ def test_eval_restores_the_policy_alone_and_writes_eval_json(runs, capsys):
 
 def test_bad_paths_and_damaged_or_foreign_checkpoints_are_refused(runs, tmp_path, capsys):
     full, _ = runs
-    assert eval_checkpoint.main(["--ckpt", str(tmp_path / "nothing"), "--episodes", "2"]) == 2
+    assert _code(eval_checkpoint.main, ["--ckpt", str(tmp_path / "nothing"), "--episodes", "2"]) == 2
     assert "does not exist" in capsys.readouterr().err
 
     damaged = tmp_path / "damaged"
@@ -116,14 +160,30 @@ def test_bad_paths_and_damaged_or_foreign_checkpoints_are_refused(runs, tmp_path
     for root, _, files in os.walk(step / "policy"):
         for f in files:
             open(os.path.join(root, f), "wb").close()  # truncated to nothing
-    assert eval_checkpoint.main(["--ckpt", str(step), "--episodes", "2"]) == 2
+    assert _code(eval_checkpoint.main, ["--ckpt", str(step), "--episodes", "2"]) == 2
     assert "could not be restored" in capsys.readouterr().err
 
     _template.run = full
     _, template, cfg = _template()
-    other = config_lib.apply_overrides(cfg, {"sac.hidden": (32, 32)})
-    with pytest.raises(ckpt.CheckpointError, match=r"sac.hidden: checkpoint \[16, 16\], requested \[32, 32\]"):
-        ckpt.restore(str(full), template, other)
+    for change, match in (
+        ({"sac.hidden": (32, 32)}, r"sac.hidden: checkpoint \[16, 16\], requested \[32, 32\]"),
+        ({"hidio.feature": "state_diff"}, r"hidio.feature: checkpoint 'state_action', requested 'state_diff'"),
+    ):
+        with pytest.raises(ckpt.CheckpointError, match=match):
+            ckpt.restore(str(full), template, config_lib.apply_overrides(cfg, change))
+    for other, match in ((dataclasses.replace(cfg, env="pusher"), "env: checkpoint 'reacher', requested 'pusher'"),
+                         (dataclasses.replace(cfg, algo="hidio"), "algo: checkpoint 'sac_actrepeat', requested")):
+        with pytest.raises(ckpt.CheckpointError, match=match):
+            ckpt.restore(str(full), template, other)
+
+    meta = ckpt.read_meta(str(full))
+    for versions, match in (({"orbax-checkpoint": "99.0.0"}, "orbax-checkpoint 99.0.0"),
+                            ({"jax": "1.0.0"}, "jax 1.0.0")):
+        with pytest.raises(ckpt.CheckpointError, match=f"incompatible libraries: {match}"):
+            ckpt.check_versions({**meta, "versions": {**meta["versions"], **versions}})
+
+    assert _code(eval_checkpoint.main, ["--ckpt", str(full / "config.json"), "--episodes", "2"]) == 2
+    assert "neither a run directory" in capsys.readouterr().err
 
 
 def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):

@@ -1,16 +1,18 @@
 """HIDIO discovers options on the CPU. With options drawn uniformly and held K steps (the scheduler out of the
 loop), the discriminator's loss must fall far below that of the best discriminator that ignores its input
 (predicting E[u] = 0: loss D * Var(u) = D / 3), and on fresh rollouts with each option held for a whole episode,
-the discriminator must recognise the option the deterministic worker is following."""
+the discriminator must recognise the option the deterministic worker is following, and the options' end-effector
+paths must differ. The option picture of that checkpoint is drawn on the way."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from experiments import option_pictures
+from hidio_jax import checkpoint as ckpt
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
-from hidio_jax.evaluate import make_option_rollout
 from hidio_jax.experiment import build
 
 D = 2
@@ -19,7 +21,7 @@ STEPS = 160_000
 
 
 @pytest.fixture(scope="module")
-def trained():
+def trained(tmp_path_factory):
     cfg = config_lib.experiment_config("reacher", "hidio", {
         "loop.num_envs": 32, "loop.rollout_length": 12, "loop.updates_per_iteration": 24, "loop.warmup_steps": 1536,
         "loop.iterations_per_call": 16, "loop.replay_size": 64_000, "loop.eval_episodes": 4,
@@ -34,22 +36,28 @@ def trained():
         state, m = exp.trainer.chunk(state)
         trained = np.asarray(m["trained"]) > 0
         losses.extend(np.asarray(m["disc_loss"])[trained].tolist())
-    return exp, state, losses
+    run = tmp_path_factory.mktemp("hidio_run")
+    saver = ckpt.Checkpointer(str(run))
+    saver.save(int(state.env_steps), state, exp.config, exp.agent.policy_params(state.agent), with_replay=False)
+    saver.close()
+    return exp, state, losses, run
 
 
 def test_discriminator_loss_falls_far_below_an_input_blind_one(trained):
-    _, _, losses = trained
+    _, _, losses, _ = trained
     first, last = np.mean(losses[:16]), np.mean(losses[-16:])
     assert first > 0.8 * CHANCE  # it starts near chance: nothing to recognise yet
     assert last < 0.25 * CHANCE, (first, last)
 
 
-def test_held_options_are_recognised_on_fresh_rollouts(trained):
-    exp, state, _ = trained
+def test_held_options_are_recognised_on_fresh_rollouts_and_pictured(trained, tmp_path):
+    exp, state, _, run = trained
     n = 16
-    options = jax.random.uniform(jax.random.PRNGKey(42), (n, D), minval=-1.0, maxval=1.0)
-    roll = make_option_rollout(exp.env, exp.agent, n)(state.agent, options, jax.random.PRNGKey(43))
-    obs, actions = roll["obs"], roll["actions"]
+    # From the checkpoint, as a user makes option pictures: 16 uniform options, each held for a whole episode
+    # from one shared start, the worker deterministic.
+    result = option_pictures.option_paths(str(run), n, seed=42)
+    options = jnp.asarray(result["options"])
+    obs, actions = jnp.asarray(result["rollout"]["obs"]), jnp.asarray(result["rollout"]["actions"])
     T = actions.shape[0]
     K = exp.config.hidio.option_length
     # The state_action feature of every step: (a_t, s_{t+1}).
@@ -60,7 +68,9 @@ def test_held_options_are_recognised_on_fresh_rollouts(trained):
     pred = exp.agent.disc.apply(state.agent.disc_params, x).reshape(T, n, D)
     err = float(jnp.mean(jnp.sum(jnp.square(pred - options[None]), -1)))
     assert err < 0.25 * CHANCE, err
-    # Different options, different behaviour: the worker's actions differ across options far more than an
-    # option's actions vary over its episode.
-    between = float(jnp.mean(jnp.var(actions.mean(0), axis=0)))
-    assert between > 0.05, between
+    # Different options, different end-effector paths from the same start.
+    ends = np.asarray([p[-1] for p in result["paths"]["end effector"]])
+    assert np.linalg.norm(ends - ends.mean(0), axis=1).mean() > 0.05
+    out = tmp_path / "options.png"
+    option_pictures.plot(result, str(out))
+    assert out.stat().st_size > 5000

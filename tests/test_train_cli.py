@@ -68,3 +68,19 @@ def test_action_repeat_holds_sums_and_stops_at_the_episode_end():
 def test_train_cli_bad_value_exits_2_with_message(capsys):
     assert train.main(["--env", "pusher", "--algo", "sac", "--set", "loop.num_envs=0"]) == 2
     assert "num_envs must be > 0" in capsys.readouterr().err
+
+
+def test_run_log_writes_jsonl_tensorboard_and_the_curve(tmp_path):
+    import os
+
+    from hidio_jax.run_log import RunLog
+
+    log = RunLog(str(tmp_path))
+    for i in range(3):
+        log.write({"env_steps": 100 * (i + 1), "critic_loss": 1.0 / (i + 1), "eval_success_rate": 0.1 * i,
+                   "eval_return_mean": float(i)})
+    assert log.plot("sac on reacher") == str(tmp_path / "curve.png")
+    log.close()
+    lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["env_steps"] for line in lines] == [100, 200, 300]
+    assert os.path.getsize(tmp_path / "curve.png") > 1000 and os.listdir(tmp_path / "tb")
