@@ -70,10 +70,17 @@ def runs(tmp_path_factory):
     return full, cut
 
 
+_TEMPLATES: dict = {}
+
+
 def _template():
-    cfg = config_lib.from_dict(json.loads(open(_template.run / "config.json").read()))
-    exp = build(cfg)
-    return exp, exp.trainer.init(jax.random.PRNGKey(0)), cfg
+    """(experiment, initial state, config) of the run in _template.run, built once: init compiles a reset."""
+    key = str(_template.run)
+    if key not in _TEMPLATES:
+        cfg = config_lib.from_dict(json.loads(open(_template.run / "config.json").read()))
+        exp = build(cfg)
+        _TEMPLATES[key] = (exp, exp.trainer.init(jax.random.PRNGKey(0)), cfg)
+    return _TEMPLATES[key]
 
 
 def test_resumed_run_is_the_same_run(runs):

@@ -1,6 +1,6 @@
-"""Flat SAC learns: on a dense-reward Reacher (reward -distance + the sparse hit), across 2 seeds, the deterministic
-policy ends far above a uniformly random one. The same compiled training chunk serves both seeds: the trace-count
-check (a run compiles its training step once) rides on it."""
+"""Flat SAC learns: on a dense-reward Reacher (reward -distance + the sparse hit), across 2 seeds, the
+deterministic policy ends far above the same policy before training (a random network). The same compiled
+training chunk serves both seeds: the trace-count check (a run compiles its training step once) rides on it."""
 
 import jax
 import jax.numpy as jnp
@@ -28,43 +28,24 @@ def experiment():
     return build(cfg)
 
 
-def _random_policy_return(exp, key):
-    """Deterministic-eval protocol, uniform random actions: the bar a learner must clear."""
-    import envs_mjx
-
-    benv = envs_mjx.AutoResetBatchEnv(exp.env, 16)
-
-    def run(key):
-        k0, k1 = jax.random.split(key)
-        s = benv.reset(k0)
-
-        def body(s, k):
-            s = benv.step(s, jax.random.uniform(k, (16, exp.env.action_size), minval=-1, maxval=1))
-            return s, s.reward
-
-        _, r = jax.lax.scan(body, s, jax.random.split(k1, exp.env.episode_length))
-        return r.sum(0).mean()
-
-    return float(jax.jit(run)(key))
-
-
 def test_sac_beats_random_on_dense_reacher_across_seeds_and_compiles_once(experiment):
     exp = experiment
-    random_return = _random_policy_return(exp, jax.random.PRNGKey(123))
     before = TRACE_COUNTS["chunk"]
-    finals = []
+    finals, untrained = [], []
     for seed in (0, 1):
         state = exp.trainer.init(jax.random.PRNGKey(seed))
+        # The bar: the same evaluation of the randomly initialised policy (about -60 over 50 steps: the arm
+        # about 1.2 m from the goal; uniformly random actions score about -55).
+        untrained.append(float(exp.evaluate(state.agent, jax.random.PRNGKey(100 + seed))["return_mean"]))
         while int(state.env_steps) < STEPS:
             state, metrics = exp.trainer.chunk(state)
         assert np.all(np.isfinite(jax.device_get(metrics["critic_loss"])))
         ev = exp.evaluate(state.agent, jax.random.PRNGKey(100 + seed))
         finals.append(float(ev["return_mean"]))
     assert TRACE_COUNTS["chunk"] - before == 1, "the training chunk was traced more than once"
-    # Random play scores about -55 over 50 steps (about 1.1 m from the goal on average); a policy that reaches and
-    # holds the goal scores above 0. A margin of 30 is far outside seed noise of either.
-    for r in finals:
-        assert r > random_return + 30.0, (finals, random_return)
+    # A policy that reaches and holds the goal scores above 0. A margin of 30 is far outside seed noise of either.
+    for r, r0 in zip(finals, untrained, strict=True):
+        assert r > r0 + 30.0, (finals, untrained)
 
 
 def test_replay_holds_what_the_loop_collected(experiment):
