@@ -73,20 +73,22 @@ def make_option_rollout(env: envs_mjx.MjxEnv, agent, num_envs: int, steps: int |
     reset, step = jax.vmap(env.reset), jax.vmap(env.step)
 
     def rollout(agent_state, options, key):
-        keys = jax.random.split(key, num_envs)
+        k_reset, k_act = jax.random.split(key)
+        keys = jax.random.split(k_reset, num_envs)
         state = reset(jnp.broadcast_to(keys[:1], keys.shape) if same_start else keys)
         carry = agent.init_carry(num_envs)
 
-        def body(c, _):
+        def body(c, k):
             s, carry = c
-            action, carry = agent.act(agent_state, carry, s.obs, key, False, deterministic=True, option=options)
+            action, carry = agent.act(agent_state, carry, s.obs, k, False, deterministic=True, option=options)
             nxt = step(s, action)
             seen = nxt.replace(info={**nxt.info, "termination": nxt.done, "final_obs": nxt.obs})
             carry, _ = agent.observe(carry, s.obs, action, seen)
             d = nxt.pipeline_state
             return (nxt, carry), (nxt.obs, action, d.xpos, d.site_xpos, nxt.done)
 
-        (_, _), (obs, actions, xpos, site_xpos, done) = jax.lax.scan(body, (state, carry), None, length=steps)
+        (_, _), (obs, actions, xpos, site_xpos, done) = jax.lax.scan(body, (state, carry),
+                                                                     jax.random.split(k_act, steps))
         d0 = state.pipeline_state
         return {"obs": jnp.concatenate([state.obs[None], obs]), "actions": actions,
                 "xpos": jnp.concatenate([d0.xpos[None], xpos]),

@@ -24,6 +24,8 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import State
 
+from hidio_jax.sac import update_if
+
 # How often each jitted function was traced; the trace-count test reads it (a run must compile once).
 TRACE_COUNTS: collections.Counter = collections.Counter()
 
@@ -100,9 +102,7 @@ class Trainer:
             return s, jax.tree_util.tree_map(jnp.mean, m)
 
         if self.updates_per_iteration > 0:
-            zeros = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype),
-                                           jax.eval_shape(updates, ts.agent)[1])
-            agent_state, metrics = jax.lax.cond(train, updates, lambda s: (s, zeros), ts.agent)
+            agent_state, metrics = update_if(train, updates, ts.agent)
         else:
             agent_state, metrics = ts.agent, {}
         metrics = {**metrics, **{k: jnp.sum(v) for k, v in stats.items()}, "trained": train.astype(jnp.float32)}

@@ -33,7 +33,6 @@ class Replay:
         return jax.tree_util.tree_leaves(self.data)[0].shape[1]
 
 
-
 def nbytes(tree) -> int:
     """Bytes held by a replay pytree (one buffer or several)."""
     return sum(x.size * x.dtype.itemsize for x in jax.tree_util.tree_leaves(tree))

@@ -40,6 +40,13 @@ def alpha_loss(log_alpha, log_prob, target_ent):
     return -jnp.mean(log_alpha * jax.lax.stop_gradient(log_prob + target_ent))
 
 
+def update_if(pred, update, state):
+    """`update(state) -> (state, metrics)` where pred holds, else (state, zero metrics): a learner that waits
+    (warm-up) skips its update under lax.cond instead of computing and discarding it."""
+    zeros = jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(update, state)[1])
+    return jax.lax.cond(pred, update, lambda s: (s, zeros), state)
+
+
 def polyak(target, online, tau):
     return jax.tree_util.tree_map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
 

@@ -30,7 +30,7 @@ from hidio_jax import features as feats
 from hidio_jax import replay as rb
 from hidio_jax.discriminator import Discriminator, discriminator_loss, intrinsic_reward
 from hidio_jax.networks import WorkerTorso, target_entropy
-from hidio_jax.sac import SAC, Batch, SACState
+from hidio_jax.sac import SAC, Batch, SACState, update_if
 
 
 @flax.struct.dataclass
@@ -246,10 +246,8 @@ class HIDIOAgent:
         def sched_update(s):
             return self.scheduler.update(s, sched_batch, k_su)
 
-        zeros = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype),
-                                       jax.eval_shape(sched_update, state.scheduler)[1])
         ready = jnp.sum(replay.options.size) >= self.scheduler_warmup
-        scheduler, sm = jax.lax.cond(ready, sched_update, lambda s: (s, zeros), state.scheduler)
+        scheduler, sm = update_if(ready, sched_update, state.scheduler)
 
         metrics = {"disc_loss": dl, "intrinsic_reward": jnp.mean(reward),
                    **{f"worker_{k}": v for k, v in wm.items() if k not in ("alpha_loss",)},
