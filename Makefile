@@ -20,11 +20,13 @@ SHORTSIGHTED ?=
 NUM_ENVS ?=
 ARGS ?=
 CKPT ?=
+FEATURES ?=
+SEEDS ?=
 EPISODES ?= 100
 FRAMES ?= 60
 OUT ?=
 
-.PHONY: venv test lint train eval render bench-envs agreement clean
+.PHONY: venv test lint train eval sweep bench-sweep render bench-envs agreement clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +54,17 @@ train: $(STAMP)
 eval: $(STAMP)
 	@test -n "$(CKPT)" || { echo "make eval: set CKPT=<run dir or checkpoint step dir>" >&2; exit 2; }
 	$(BIN)/python -m hidio_jax.eval_checkpoint --ckpt $(CKPT) --episodes $(EPISODES) --seed $(or $(SEED),0)
+
+# make sweep ENV=pusher FEATURES=state,action,state_diff,state_action,state_concat,action_concat K=1,3,5 SEEDS=3 \
+#            STEPS=300000 [SHORTSIGHTED=hard,soft] [OUT=runs/sweep_x] [ARGS="--set loop.num_envs=16 ..."]
+sweep: $(STAMP)
+	@test -n "$(STEPS)" || { echo "make sweep: set STEPS=<env steps per run>" >&2; exit 2; }
+	$(BIN)/python -m experiments.sweep --env $(or $(ENV),pusher) --steps $(STEPS) $(if $(FEATURES),--features $(FEATURES)) \
+	  $(if $(K),--k $(K)) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(SHORTSIGHTED),--shortsighted $(SHORTSIGHTED)) \
+	  $(if $(SEED),--seed-base $(SEED)) $(if $(OUT),--out $(OUT)) $(ARGS)
+
+bench-sweep: $(STAMP)
+	$(BIN)/python -m experiments.bench.sweep_cpu
 
 render: $(STAMP)
 	$(BIN)/python -m envs_mjx.render --env $(or $(ENV),kick_ball) --frames $(FRAMES) --seed $(or $(SEED),0) $(if $(OUT),--out $(OUT))

@@ -15,8 +15,9 @@ import jax.numpy as jnp
 import envs_mjx
 
 
-def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat: int = 1):
-    """A jitted `evaluate(agent_state, key) -> metrics` over `num_episodes` fresh episodes."""
+def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat: int = 1, jit: bool = True):
+    """A jitted (or, with jit=False, a plain, to vmap) `evaluate(agent_state, key) -> metrics` over
+    `num_episodes` fresh episodes."""
     if num_episodes < 1:
         raise ValueError(f"eval episodes must be >= 1, got {num_episodes}")
     benv = envs_mjx.AutoResetBatchEnv(env, num_episodes)
@@ -34,7 +35,7 @@ def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat
             s, carry, seen, ret, succ, length = c
             action, carry = agent.act(agent_state, carry, s.obs, k, False, deterministic=True)
             nxt = benv.step(s, action)
-            carry, _ = agent.observe(carry, s.obs, action, nxt)
+            carry, _ = agent.observe(agent_state, carry, s.obs, action, nxt)
             first = (nxt.done > 0) & ~seen
             ret = jnp.where(first, nxt.info["final_return"], ret)
             succ = jnp.where(first, nxt.info["final_success"], succ)
@@ -47,7 +48,7 @@ def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat
                 "episode_length": jnp.mean(length), "finished": jnp.mean(seen.astype(jnp.float32)),
                 "success": succ, "returns": ret}
 
-    return jax.jit(evaluate)
+    return jax.jit(evaluate) if jit else evaluate
 
 
 def binomial_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -83,7 +84,7 @@ def make_option_rollout(env: envs_mjx.MjxEnv, agent, num_envs: int, steps: int |
             action, carry = agent.act(agent_state, carry, s.obs, k, False, deterministic=True, option=options)
             nxt = step(s, action)
             seen = nxt.replace(info={**nxt.info, "termination": nxt.done, "final_obs": nxt.obs})
-            carry, _ = agent.observe(carry, s.obs, action, seen)
+            carry, _ = agent.observe(agent_state, carry, s.obs, action, seen)
             d = nxt.pipeline_state
             return (nxt, carry), (nxt.obs, action, d.xpos, d.site_xpos, nxt.done)
 

@@ -7,7 +7,7 @@ during warm-up), one ring write of the [rollout_length, num_envs] chunk into rep
 logs, evaluates and checkpoints between chunks.
 
 An agent provides: init(key), init_carry(num_envs) (its per-env acting state), act(state, carry, obs, key,
-random, deterministic) -> (action, carry), observe(carry, obs, action, next_env_state) -> (carry, record),
+random, deterministic) -> (action, carry), observe(state, carry, obs, action, next_env_state) -> (carry, record),
 step_stats(record) -> dict of per-step counts to sum, init_replay(record_example, rows), insert(replay, records),
 can_train(replay), update(state, replay, key) -> (state, metrics). The env axis is explicit everywhere and
 no global state is read, so a multi-device version only has to shard that axis.
@@ -51,19 +51,25 @@ class Trainer:
     warmup_steps: int
     scan_iterations: int
     chunk: Any = dataclasses.field(init=False, repr=False, compare=False)  # jit(scan(iteration)), state donated
+    reset: Any = dataclasses.field(init=False, repr=False, compare=False)  # jit(env.reset)
+    _shapes: dict = dataclasses.field(init=False, repr=False, compare=False)  # the replay record's shapes
 
     @property
     def num_envs(self) -> int:
         return self.env.num_envs
 
-    def init(self, key: jax.Array) -> TrainState:
+    def init(self, key: jax.Array, agent=None) -> TrainState:
+        """A fresh run. `agent`: the same shapes as this trainer's, initialising another run of its family
+        (hidio_jax/batched.py)."""
+        agent = agent or self.agent
         k_agent, k_env, k_run = jax.random.split(key, 3)
-        agent_state = self.agent.init(k_agent)
-        env_state = jax.jit(self.env.reset)(k_env)
-        carry = self.agent.init_carry(self.num_envs)
-        record = jax.eval_shape(lambda s, c: self._rollout_step(agent_state, s, c, k_run, True)[1][0],
-                                env_state, carry)
-        replay = self.agent.init_replay(record, self.replay_rows)
+        agent_state = agent.init(k_agent)
+        env_state = self.reset(k_env)
+        carry = agent.init_carry(self.num_envs)
+        if "record" not in self._shapes:  # the same for every run of the family: traced (seconds) once
+            self._shapes["record"] = jax.eval_shape(
+                lambda s, c: self._rollout_step(agent_state, s, c, k_run, True)[1][0], env_state, carry)
+        replay = agent.init_replay(self._shapes["record"], self.replay_rows)
         ts = TrainState(agent_state, env_state, carry, replay, k_run, jnp.zeros((), jnp.int32),
                         jnp.zeros((), jnp.int32))
         # Donation needs every leaf in its own buffer; init shares some (a target network starts as its online
@@ -73,7 +79,7 @@ class Trainer:
     def _rollout_step(self, agent_state, env_state, carry, key, random):
         action, carry = self.agent.act(agent_state, carry, env_state.obs, key, random)
         nxt = self.env.step(env_state, action)
-        carry, record = self.agent.observe(carry, env_state.obs, action, nxt)
+        carry, record = self.agent.observe(agent_state, carry, env_state.obs, action, nxt)
         done = nxt.done
         made = nxt.info["env_steps"] if "env_steps" in nxt.info else jnp.ones_like(done, jnp.int32)
         stats = {"episodes": jnp.sum(done), "return_sum": jnp.sum(done * nxt.info["final_return"]),
@@ -116,6 +122,8 @@ class Trainer:
     def __post_init__(self):
         # One jitted chunk per Trainer, made once: a fresh jax.jit per call would compile again.
         object.__setattr__(self, "chunk", jax.jit(self._chunk, donate_argnums=0))
+        object.__setattr__(self, "reset", jax.jit(self.env.reset))
+        object.__setattr__(self, "_shapes", {})
 
 
 def summarize(metrics: dict) -> dict:

@@ -60,11 +60,12 @@ def physical_row(replay: Replay, logical: jax.Array) -> jax.Array:
     return (replay.pos - replay.size + logical) % replay.rows
 
 
-def sample_index(replay: Replay, key: jax.Array, batch: int, length: int = 1) -> tuple[jax.Array, jax.Array]:
+def sample_index(replay: Replay, key: jax.Array, batch: int, length=1) -> tuple[jax.Array, jax.Array]:
     """Uniform (logical end index, env) pairs whose window of `length` rows lies inside the valid data.
 
     The window of logical end i is rows i - length + 1 .. i: it never reaches past the write head (nothing newer
     than i exists in it) or behind the oldest valid row. Needs size >= length (the caller trains only then).
+    `length` may be traced (a per-run option length), the draw is then the same as for that constant.
     """
     kt, ke = jax.random.split(key)
     lo = length - 1
@@ -89,32 +90,40 @@ def sample(replay: Replay, key: jax.Array, batch: int):
     return gather(replay, end, env)
 
 
-def sample_windows(replay: Replay, key: jax.Array, batch: int, length: int):
-    """A uniform batch of windows of `length` consecutive steps of one env, leaves [B, length, ...]."""
-    end, env = sample_index(replay, key, batch, length)
+def sample_windows(replay: Replay, key: jax.Array, batch: int, length: int, valid_length=None):
+    """A uniform batch of windows of `length` consecutive steps of one env, leaves [B, length, ...].
+
+    With `valid_length` (<= length, may be traced) the ends are drawn as for windows of that length: only the
+    last valid_length rows of each window are sure to hold valid data, the older ones may be any row."""
+    end, env = sample_index(replay, key, batch, length if valid_length is None else valid_length)
     return gather(replay, end, env, length)
 
 
 # --- a ring per env, for records that some steps make and others do not (HIDIO's option transitions) ----------
 @flax.struct.dataclass
 class EnvRing:
-    """Leaves [rows, num_envs, ...]; env n writes its own records at its own head pos[n] and holds size[n]."""
+    """Leaves [rows, num_envs, ...]; env n writes its own records at its own head pos[n] and holds size[n].
+
+    The ring wraps at `capacity` <= rows, a value rather than a shape, so that runs with different capacities
+    share one program (the rows past it stay unused)."""
 
     data: Any
     pos: jax.Array  # int32 [num_envs]
     size: jax.Array  # int32 [num_envs]
+    capacity: jax.Array  # int32 scalar
 
     @property
     def rows(self) -> int:
         return jax.tree_util.tree_leaves(self.data)[0].shape[0]
 
 
-def init_env_ring(example, rows: int) -> EnvRing:
-    if rows < 1:
-        raise ValueError(f"replay rows must be >= 1, got {rows}")
+def init_env_ring(example, rows: int, capacity: int | None = None) -> EnvRing:
+    capacity = rows if capacity is None else capacity
+    if not 1 <= capacity <= rows:
+        raise ValueError(f"ring capacity must be in [1, rows={rows}], got {capacity} (rows >= 1 too)")
     n = jax.tree_util.tree_leaves(example)[0].shape[0]
     data = jax.tree_util.tree_map(lambda x: jnp.zeros((rows, *x.shape), x.dtype), example)
-    return EnvRing(data, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+    return EnvRing(data, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32), jnp.asarray(capacity, jnp.int32))
 
 
 def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
@@ -131,8 +140,8 @@ def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
             return buf.at[r.pos, envs].set(jnp.where(mask, x.astype(buf.dtype), keep))
 
         data = jax.tree_util.tree_map(put, r.data, row)
-        pos = jnp.where(ok, (r.pos + 1) % ring.rows, r.pos)
-        return EnvRing(data, pos, jnp.where(ok, jnp.minimum(r.size + 1, ring.rows), r.size)), None
+        pos = jnp.where(ok, (r.pos + 1) % ring.capacity, r.pos)
+        return r.replace(data=data, pos=pos, size=jnp.where(ok, jnp.minimum(r.size + 1, ring.capacity), r.size)), None
 
     return jax.lax.scan(one, ring, (chunk, valid))[0]
 
@@ -144,5 +153,5 @@ def sample_env_ring(ring: EnvRing, key: jax.Array, batch: int):
     env = jax.random.choice(ke, ring.size.shape[0], (batch,), p=ring.size / total)
     size = jnp.maximum(ring.size[env], 1)
     logical = jax.random.randint(kr, (batch,), 0, size)
-    row = (ring.pos[env] - size + logical) % ring.rows
+    row = (ring.pos[env] - size + logical) % ring.capacity
     return jax.tree_util.tree_map(lambda x: x[row, env], ring.data)

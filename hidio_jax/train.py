@@ -193,8 +193,11 @@ def resume_config(run_dir: str, args) -> config_lib.ExperimentConfig:
 
 
 def evaluation(exp, agent_state, key) -> dict:
-    m = jax.device_get(exp.evaluate(agent_state, key))
-    n = exp.config.loop.eval_episodes
+    return eval_summary(jax.device_get(exp.evaluate(agent_state, key)), exp.config.loop.eval_episodes)
+
+
+def eval_summary(m: dict, n: int) -> dict:
+    """An evaluator's output (on the host) as the eval_* fields of metrics.jsonl."""
     lo, hi = binomial_ci(float(m["success"].sum()), n)
     return {"success_rate": float(m["success_rate"]), "success_ci": [round(lo, 4), round(hi, 4)],
             "return_mean": float(m["return_mean"]), "return_std": float(m["return_std"]),

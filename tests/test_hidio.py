@@ -81,14 +81,15 @@ def _simulate(agent, scale=1.0, action_moves=False):
     seen, records = [], []
     for t in range(T):
         action, carry = act(state, carry, obs, jax.random.PRNGKey(t), True)
-        seen.append(jax.device_get(agent.worker_input(carry.states, carry.actions, carry.k, carry.option)))
+        seen.append(jax.device_get(agent.worker_input(carry.states, carry.actions, carry.k, carry.option,
+                                                      agent.option_length)))
         term = jnp.asarray([float(DONE.get((t, n)) == "termination") for n in range(2)])
         done = jnp.asarray([float((t, n) in DONE) for n in range(2)])
         # With action_moves the action moves the first coordinate, so that every feature sees the behaviour.
         final_obs = obs + scale * (jnp.concatenate([action, jnp.ones_like(action)], -1) if action_moves else 1.0)
         nxt = State(None, final_obs, jnp.asarray([1.0 + t, 2.0 + t]), done, {},
                     {"termination": term, "final_obs": final_obs})
-        carry, rec = observe(carry, obs, action, nxt)
+        carry, rec = observe(state, carry, obs, action, nxt)
         records.append(jax.device_get(rec))
         # After an episode end the next observation is a reset one, unrelated to the last.
         obs = jnp.where(done[:, None] > 0, obs + 500.0 * scale, final_obs)
@@ -99,13 +100,13 @@ def _simulate(agent, scale=1.0, action_moves=False):
 @pytest.mark.parametrize("K", [1, 3])
 def test_worker_input_is_identical_at_acting_and_training_time(K):
     agent = _agent(K)
-    _, seen, records = _simulate(agent)
+    state, seen, records = _simulate(agent)
     steps = {k: v for k, v in records.items() if k != "sched"}
     buf = rb.insert(rb.init(jax.tree_util.tree_map(lambda x: x[0], steps), T), steps)
     for t in range(K - 1, T):
         for n in range(2):
             window = rb.gather(buf, jnp.asarray([t]), jnp.asarray([n]), K)
-            inp, *_ = agent.worker_batch(window, jnp.zeros((1, 2)))
+            inp, *_ = agent.worker_batch(window, jnp.zeros((1, 2)), state.hypers)
             for key in ("states", "actions", "steps_left", "option"):
                 np.testing.assert_allclose(np.asarray(inp[key])[0], seen[t][key][n], err_msg=f"{key} t={t} n={n}")
     # The clock restarts on every episode reset, at k = 0 and with a fresh option.
@@ -138,13 +139,13 @@ def test_option_transitions_carry_R_h_and_gamma_to_the_k():
 def test_shortsighted_bootstrap_masks(shortsighted):
     K = 3
     agent = _agent(K, shortsighted)
-    _, _, records = _simulate(agent)
+    state, _, records = _simulate(agent)
     steps = {k: v for k, v in records.items() if k != "sched"}
     buf = rb.insert(rb.init(jax.tree_util.tree_map(lambda x: x[0], steps), T), steps)
     t = jnp.arange(K - 1, T)
     for n in range(2):
         window = rb.gather(buf, t, jnp.full(t.shape, n), K)
-        _, nxt, discount, _, _ = agent.worker_batch(window, jnp.full((t.shape[0], 2), 0.7))
+        _, nxt, discount, _, _ = agent.worker_batch(window, jnp.full((t.shape[0], 2), 0.7), state.hypers)
         k = np.asarray(window["k"][:, -1])
         term = np.asarray(window["termination"][:, -1])
         if shortsighted == "hard":

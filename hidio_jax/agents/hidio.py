@@ -13,6 +13,13 @@ per-env ring of their own as options end.
 One update: a batch of step windows trains the discriminator and, with rewards relabelled by the discriminator's
 current parameters, the worker; a batch of option transitions trains the scheduler (once it holds
 hidio.scheduler_warmup of them).
+
+Shapes and values: K, the feature and hard/soft are `OptionHypers` in the state, values rather than shapes, so
+that runs which differ in them share one compiled program (hidio_jax/batched.py, the sweep). The agent's static
+`max_option_length` and `features` fix the shapes: option slots beyond K stay zero, and each feature is zero
+padded to the longest. A run initialises at its own shapes and is zero padded into these (`init`), so that a
+padded run starts, and stays, the run it would be alone: padded inputs are zero, their weights get zero
+gradients and Adam leaves them at zero.
 """
 
 from __future__ import annotations
@@ -34,11 +41,19 @@ from hidio_jax.sac import SAC, Batch, SACState, update_if
 
 
 @flax.struct.dataclass
+class OptionHypers:
+    option_length: jax.Array  # int32 K, <= the agent's max_option_length
+    feature: jax.Array  # int32 index into the agent's `features`
+    soft: jax.Array  # bool: shortsighted soft (eta = 1 - 1/K at every step) rather than hard
+
+
+@flax.struct.dataclass
 class HIDIOState:
     scheduler: SACState
     worker: SACState
     disc_params: Any
     disc_opt: Any
+    hypers: OptionHypers
 
 
 @flax.struct.dataclass
@@ -72,7 +87,13 @@ class HIDIOAgent:
     batch_size: int
     disc_learning_rate: float
     scheduler_warmup: int
-    uniform_options: bool = False
+    uniform_options: bool
+    worker_embed: int
+    # The shapes (see the module doc): option slots for K up to max_option_length, the option ring sized for K
+    # down to min_option_length, discriminator inputs for each of `features`. 0 / (): this run's own.
+    max_option_length: int = 0
+    min_option_length: int = 0
+    features: tuple[str, ...] = ()
 
     @classmethod
     def from_config(cls, cfg, obs_size: int, action_size: int) -> HIDIOAgent:
@@ -80,34 +101,81 @@ class HIDIOAgent:
         scheduler = SAC.from_config(s, h.option_dim)
         scheduler = dataclasses.replace(
             scheduler, target_entropy=target_entropy(h.option_dim, h.scheduler_target_entropy_delta))
-        worker = dataclasses.replace(
-            SAC.from_config(s, action_size), hidden=tuple(h.worker_hidden), fixed_alpha=h.worker_alpha,
-            make_torso=functools.partial(WorkerTorso, h.worker_embed, h.option_length))
-        return cls(scheduler, worker, Discriminator(tuple(h.discriminator_hidden), h.option_dim), obs_size,
-                   action_size, h.option_length, h.option_dim, h.feature, h.shortsighted, s.gamma, s.batch_size,
-                   s.learning_rate, h.scheduler_warmup, h.uniform_options)
+        worker = dataclasses.replace(SAC.from_config(s, action_size), hidden=tuple(h.worker_hidden),
+                                     fixed_alpha=h.worker_alpha)
+        agent = cls(scheduler, worker, Discriminator(tuple(h.discriminator_hidden), h.option_dim), obs_size,
+                    action_size, h.option_length, h.option_dim, h.feature, h.shortsighted, s.gamma, s.batch_size,
+                    s.learning_rate, h.scheduler_warmup, h.uniform_options, h.worker_embed)
+        return agent.with_shapes()
+
+    def with_shapes(self, max_option_length: int = 0, min_option_length: int = 0,
+                    features: tuple[str, ...] = ()) -> HIDIOAgent:
+        """This agent with the shapes of a family of runs (K in [min, max], the feature among `features`)."""
+        hi = max_option_length or self.option_length
+        lo = min_option_length or self.option_length
+        names = tuple(features) or (self.feature,)
+        if not lo <= self.option_length <= hi:
+            raise ValueError(f"option_length {self.option_length} outside the shapes' range [{lo}, {hi}]")
+        if self.feature not in names:
+            raise ValueError(f"feature {self.feature!r} is not among the shapes' features {list(names)}")
+        worker = dataclasses.replace(self.worker, make_torso=functools.partial(WorkerTorso, self.worker_embed, hi))
+        return dataclasses.replace(self, worker=worker, max_option_length=hi, min_option_length=lo, features=names)
+
+    def with_run(self, option_length: int, feature: str, shortsighted: str) -> HIDIOAgent:
+        """The same shapes, initialising (`init`, `init_replay`) the run with these option settings."""
+        return dataclasses.replace(self, option_length=option_length, feature=feature,
+                                   shortsighted=shortsighted).with_shapes(
+            self.max_option_length, self.min_option_length, self.features)
 
     # --- shapes -------------------------------------------------------------------------------------------------
     @property
     def disc_optimizer(self):
         return optax.adam(self.disc_learning_rate)
 
-    def worker_input(self, states, actions, k, option) -> dict:
-        return {"states": states, "actions": actions, "steps_left": self.option_length - 1 - k, "option": option}
+    @property
+    def disc_input_size(self) -> int:
+        return max(feats.feature_size(f, self.obs_size, self.action_size, self.max_option_length)
+                   for f in self.features)
 
-    def init(self, key: jax.Array) -> HIDIOState:
+    def disc_input(self, hypers: OptionHypers, sub: feats.SubTrajectory) -> jax.Array:
+        """The discriminator's input: the run's feature, zero padded to `disc_input_size`."""
+        n = self.disc_input_size
+
+        def padded(name):
+            return lambda s: _pad_last(feats.feature(name, s), n)
+
+        if len(self.features) == 1:
+            return padded(self.features[0])(sub)
+        return jax.lax.switch(hypers.feature, [padded(f) for f in self.features], sub)
+
+    def worker_input(self, states, actions, k, option, option_length) -> dict:
+        return {"states": states, "actions": actions, "steps_left": option_length - 1 - k, "option": option}
+
+    def hypers(self) -> OptionHypers:
+        return OptionHypers(jnp.asarray(self.option_length, jnp.int32),
+                            jnp.asarray(self.features.index(self.feature), jnp.int32),
+                            jnp.asarray(self.shortsighted == "soft"))
+
+    def _init_params(self, key: jax.Array) -> tuple:
         ks, kw, kd = jax.random.split(key, 3)
-        K, D = self.option_length, self.option_dim
+        K, D = self.max_option_length, self.option_dim
         sched = self.scheduler.init(ks, jnp.zeros((1, self.obs_size)), jnp.zeros((1, D)))
         inp = self.worker_input(jnp.zeros((1, K, self.obs_size)), jnp.zeros((1, K, self.action_size)),
-                                jnp.zeros((1,), jnp.int32), jnp.zeros((1, D)))
+                                jnp.zeros((1,), jnp.int32), jnp.zeros((1, D)), K)
         worker = self.worker.init(kw, inp, jnp.zeros((1, self.action_size)))
-        x = jnp.zeros((1, feats.feature_size(self.feature, self.obs_size, self.action_size, K)))
-        disc_params = self.disc.init(kd, x)
-        return HIDIOState(sched, worker, disc_params, self.disc_optimizer.init(disc_params))
+        disc_params = self.disc.init(kd, jnp.zeros((1, self.disc_input_size)))
+        return sched, worker, disc_params, self.disc_optimizer.init(disc_params)
+
+    def init(self, key: jax.Array) -> HIDIOState:
+        """Parameters drawn at this run's own shapes (K slots, its one feature), zero padded to the agent's."""
+        own = dataclasses.replace(self, features=()).with_shapes()
+        params = own._init_params(key)
+        if (own.max_option_length, own.features) != (self.max_option_length, self.features):
+            params = jax.tree_util.tree_map(_pad_to, params, jax.eval_shape(self._init_params, key))
+        return HIDIOState(*params, self.hypers())
 
     def init_carry(self, num_envs: int) -> OptionCarry:
-        K = self.option_length
+        K = self.max_option_length
         z = jnp.zeros
         return OptionCarry(z((num_envs, self.option_dim)), z(num_envs, jnp.int32), z((num_envs, K, self.obs_size)),
                            z((num_envs, K, self.action_size)), z((num_envs, self.obs_size)), z(num_envs))
@@ -133,7 +201,7 @@ class HIDIOAgent:
         prev_states = jnp.where(new[:, None, None], 0.0, carry.states)
         prev_actions = jnp.where(new[:, None, None], 0.0, carry.actions)
         states = jnp.concatenate([obs[:, None], prev_states[:, :-1]], axis=1)
-        inp = self.worker_input(states, prev_actions, carry.k, u)
+        inp = self.worker_input(states, prev_actions, carry.k, u, state.hypers.option_length)
         action = self.worker.act(state.worker.actor_params, inp, k_w, deterministic)
         if not deterministic:
             action = jnp.where(random, jax.random.uniform(k_ra, action.shape, minval=-1.0, maxval=1.0), action)
@@ -142,12 +210,12 @@ class HIDIOAgent:
                               ret=jnp.where(new, 0.0, carry.ret))
         return action, carry
 
-    def observe(self, carry: OptionCarry, obs, action, nxt):
+    def observe(self, state: HIDIOState, carry: OptionCarry, obs, action, nxt):
         k = carry.k
         term = nxt.info["termination"]
         final_obs = nxt.info["final_obs"]
         ret = carry.ret + jnp.power(self.gamma, k.astype(jnp.float32)) * nxt.reward
-        option_end = (k == self.option_length - 1) | (nxt.done > 0)
+        option_end = (k == state.hypers.option_length - 1) | (nxt.done > 0)
         record = {
             "obs": obs, "action": action, "next_obs": final_obs, "termination": term, "k": k,
             "option": carry.option, "option_end": option_end.astype(jnp.float32),
@@ -164,8 +232,11 @@ class HIDIOAgent:
 
     # --- replay -------------------------------------------------------------------------------------------------
     def init_replay(self, record, rows: int) -> HIDIOReplay:
+        """The option ring holds ceil(rows / K) option transitions per env (as many options as the step buffer
+        holds steps), in a buffer sized for the shortest K of the shapes."""
         steps = {k: v for k, v in record.items() if k != "sched"}
-        return HIDIOReplay(rb.init(steps, rows), rb.init_env_ring(record["sched"], -(-rows // self.option_length)))
+        ring = rb.init_env_ring(record["sched"], -(-rows // self.min_option_length), -(-rows // self.option_length))
+        return HIDIOReplay(rb.init(steps, rows), ring)
 
     def insert(self, replay: HIDIOReplay, records) -> HIDIOReplay:
         steps = {k: v for k, v in records.items() if k != "sched"}
@@ -173,14 +244,15 @@ class HIDIOAgent:
                            rb.insert_masked(replay.options, records["sched"], records["option_end"]))
 
     def can_train(self, replay: HIDIOReplay):
-        return (replay.steps.size >= self.option_length) & (jnp.sum(replay.options.size) >= 1)
+        return (replay.steps.size >= self.max_option_length) & (jnp.sum(replay.options.size) >= 1)
 
     # --- learning -----------------------------------------------------------------------------------------------
-    def worker_batch(self, window, next_option):
-        """From windows of K steps ending at the sampled step t (oldest first): the worker's input at t and at
-        t + 1, the action, the shortsighted discount, and the discriminator's sub-trajectory for the reward."""
-        K = self.option_length
-        j = jnp.arange(K)
+    def worker_batch(self, window, next_option, hypers: OptionHypers):
+        """From windows of W = max_option_length steps ending at the sampled step t (oldest first; only the last
+        k + 1 belong to the option): the worker's input at t and at t + 1, the action, the shortsighted
+        discount, and the discriminator's sub-trajectory for the reward (W slots, zeros after s_{k+1})."""
+        K, W = hypers.option_length, self.max_option_length
+        j = jnp.arange(W)
         k = window["k"][:, -1]
         option = window["option"][:, -1]
         obs_new_first = window["obs"][:, ::-1]  # j: s_{k-j}
@@ -190,7 +262,7 @@ class HIDIOAgent:
         states = jnp.where(seen, obs_new_first, 0.0)
         prev_actions = jnp.where((j[None] <= k[:, None] - 1)[..., None],
                                  jnp.concatenate([act_new_first[:, 1:], jnp.zeros_like(act_new_first[:, :1])], 1), 0.0)
-        inp = self.worker_input(states, prev_actions, k, option)
+        inp = self.worker_input(states, prev_actions, k, option, K)
 
         boundary = k == K - 1
         first = jnp.concatenate([next_obs[:, None], jnp.zeros_like(states[:, 1:])], axis=1)
@@ -202,30 +274,31 @@ class HIDIOAgent:
                "option": jnp.where(boundary[:, None], next_option, option)}
 
         term = window["termination"][:, -1]
-        if self.shortsighted == "hard":
-            discount = jnp.where(boundary, 0.0, 1.0) * (1.0 - term)
-        else:
-            discount = (1.0 - 1.0 / K) * (1.0 - term)
+        soft = (1.0 - 1.0 / K.astype(jnp.float32)) * (1.0 - term)
+        discount = jnp.where(hypers.soft, soft, jnp.where(boundary, 0.0, 1.0) * (1.0 - term))
 
         # The sub-trajectory, oldest first: s_0 .. s_k from the window, s_{k+1} = next_obs, zeros after.
-        i = jnp.arange(K + 1)
-        src = jnp.clip(K - 1 - k[:, None] + i[None], 0, K - 1)  # window position of s_i (i <= k)
+        i = jnp.arange(W + 1)
+        src = jnp.clip(W - 1 - k[:, None] + i[None], 0, W - 1)  # window position of s_i (i <= k)
         past = jnp.take_along_axis(window["obs"], src[..., None], axis=1)
         sub_states = jnp.where((i[None] <= k[:, None])[..., None], past,
                                jnp.where((i[None] == k[:, None] + 1)[..., None], next_obs[:, None], 0.0))
-        acts = jnp.take_along_axis(window["action"], src[:, :K, None], axis=1)
+        acts = jnp.take_along_axis(window["action"], src[:, :W, None], axis=1)
         sub_actions = jnp.where((j[None] <= k[:, None])[..., None], acts, 0.0)
         sub = feats.SubTrajectory(sub_states, sub_actions, k)
         return inp, nxt, discount, sub, option
 
     def update(self, state: HIDIOState, replay: HIDIOReplay, key: jax.Array):
         k_w, k_s, k_next, k_wu, k_su = jax.random.split(key, 5)
-        window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.option_length)
+        hypers = state.hypers
+        # Windows of W rows, their end drawn as if they were K long (a window needs only its option's k + 1).
+        window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.max_option_length,
+                                   hypers.option_length)
         next_obs = window["next_obs"][:, -1]
         next_option, _ = self.scheduler.sample(state.scheduler.actor_params, next_obs, k_next)
-        inp, nxt, discount, sub, option = self.worker_batch(window, next_option)
+        inp, nxt, discount, sub, option = self.worker_batch(window, next_option, hypers)
 
-        x = feats.feature(self.feature, sub)
+        x = self.disc_input(hypers, sub)
 
         def d_loss(p):
             pred = self.disc.apply(p, x)
@@ -252,7 +325,7 @@ class HIDIOAgent:
         metrics = {"disc_loss": dl, "intrinsic_reward": jnp.mean(reward),
                    **{f"worker_{k}": v for k, v in wm.items() if k not in ("alpha_loss",)},
                    **{f"scheduler_{k}": v for k, v in sm.items()}}
-        return HIDIOState(scheduler, worker, disc_params, disc_opt), metrics
+        return HIDIOState(scheduler, worker, disc_params, disc_opt, hypers), metrics
 
     def policy_params(self, state: HIDIOState):
         return {"scheduler": state.scheduler.actor_params, "worker": state.worker.actor_params}
@@ -260,3 +333,14 @@ class HIDIOAgent:
     def with_policy(self, state: HIDIOState, policy) -> HIDIOState:
         return state.replace(scheduler=state.scheduler.replace(actor_params=policy["scheduler"]),
                              worker=state.worker.replace(actor_params=policy["worker"]))
+
+
+def _pad_last(x: jax.Array, n: int) -> jax.Array:
+    return jnp.pad(x, [(0, 0)] * (x.ndim - 1) + [(0, n - x.shape[-1])])
+
+
+def _pad_to(x, like):
+    """x zero padded at the end of each axis to the shape of `like`."""
+    if x.shape == like.shape:
+        return x
+    return jnp.pad(x, [(0, b - a) for a, b in zip(x.shape, like.shape, strict=True)])

@@ -42,7 +42,7 @@ class SACAgent:
             action = jnp.where(random, uniform, action)
         return action, carry
 
-    def observe(self, carry, obs, action, nxt):
+    def observe(self, state, carry, obs, action, nxt):
         """The replay record of one step; bootstrapping uses the true last observation (info['final_obs'])."""
         record = {"obs": obs, "action": action, "reward": nxt.reward, "next_obs": nxt.info["final_obs"],
                   "termination": nxt.info["termination"]}

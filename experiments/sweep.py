@@ -1,0 +1,298 @@
+"""The paper's ablations as one compiled program: discriminator features x option length K x hard/soft x seeds.
+
+    make sweep ENV=pusher FEATURES=state,action,state_diff,state_action,state_concat,action_concat K=1,3,5 SEEDS=3 \
+               STEPS=300000 [SHORTSIGHTED=hard,soft] [OUT=runs/sweep_x] [ARGS="--set loop.num_envs=16 ..."]
+    python -m experiments.sweep --env pusher --features state,action --k 1,3 --seeds 2 --steps 1e5
+
+Which axes share a program: all of them. Seeds are keys; K, the feature and hard/soft are values in each run's
+state (hidio_jax/agents/hidio.py `OptionHypers`): the shapes hold the largest K (option slots past a run's K stay
+zero) and the longest feature (shorter ones zero padded), so every combination runs in one jit(scan(vmap(...)))
+compiled once (hidio_jax/batched.py). What must be shared is everything that fixes a shape or a constant of the
+program: envs, replay, batch, networks, learning rates, gamma. Memory grows with the number of runs (each has its
+own replay), so the sweep caps loop.replay_size at the steps it will collect.
+
+Writes under --out: runs/<name>/metrics.jsonl and config.json for every run (`name` = feature_K<k>_<hard|soft>_s<seed>),
+summary.json and summary.md (final and area-under-curve eval success and return, and the final discriminator loss,
+per combination: mean and std over seeds) and sweep.png (eval success and return against env steps, one panel
+per K, one curve per feature, like the paper's feature and K figures).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import itertools
+import json
+import os
+import sys
+import time
+
+import jax
+import numpy as np
+
+import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
+from hidio_jax import config as config_lib
+from hidio_jax import features as feats
+from hidio_jax.batched import BatchedRuns, run_slice
+from hidio_jax.loop import TRACE_COUNTS, summarize
+from hidio_jax.run_log import RunLog, versions, write_json_atomic
+from hidio_jax.train import eval_summary, parse_sets
+
+
+def run_name(feature: str, k: int, shortsighted: str, seed: int) -> str:
+    return f"{feature}_K{k}_{shortsighted}_s{seed}"
+
+
+def grid(env: str, features, ks, shortsighted, seeds, steps: int, overrides: dict | None = None,
+         env_overrides: dict | None = None) -> list[config_lib.ExperimentConfig]:
+    """One HIDIO config per combination; bad features, K or hard/soft values raise ValueError naming them."""
+    if not features or not ks or not shortsighted or not seeds:
+        raise ValueError("a sweep needs at least one feature, one K, one shortsighted mode and one seed")
+    for f in features:
+        feats.check(f)
+    for k in ks:
+        if int(k) < 1:
+            raise ValueError(f"K must be >= 1, got {k}")
+    overrides = dict(overrides or {})
+    overrides["loop.total_steps"] = steps
+    probe = config_lib.experiment_config(env, "hidio", overrides, env_overrides)
+    # A replay larger than what the run collects is memory every run of the sweep pays for nothing.
+    if "loop.replay_size" not in overrides and probe.loop.replay_size > steps:
+        overrides["loop.replay_size"] = max(steps, probe.loop.rollout_length * probe.loop.num_envs)
+    cfgs = []
+    for f, k, s, seed in itertools.product(features, ks, shortsighted, seeds):
+        cfgs.append(config_lib.experiment_config(env, "hidio", {
+            **overrides, "hidio.feature": f, "hidio.option_length": int(k), "hidio.shortsighted": s,
+            "loop.seed": int(seed)}, env_overrides))
+    if max(ks) > probe.loop.rollout_length:
+        raise ValueError(f"the largest K ({max(ks)}) exceeds loop.rollout_length ({probe.loop.rollout_length}): "
+                         "runs of different K would start training at different iterations")
+    return cfgs
+
+
+def run_sweep(cfgs: list[config_lib.ExperimentConfig], out_dir: str, progress: bool = True) -> dict:
+    """Train every config in one program; write per-run metrics, the summary and the plot. Returns the summary."""
+    t_start = time.perf_counter()
+    runs = BatchedRuns.build(cfgs)
+    names = [run_name(c.hidio.feature, c.hidio.option_length, c.hidio.shortsighted, c.loop.seed) for c in cfgs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"the sweep repeats a combination: {sorted(n for n in names if names.count(n) > 1)}")
+    os.makedirs(out_dir, exist_ok=True)
+    logs = []
+    for name, cfg in zip(names, cfgs, strict=True):
+        d = os.path.join(out_dir, "runs", name)
+        os.makedirs(d, exist_ok=True)
+        write_json_atomic(os.path.join(d, "config.json"), {**cfg.to_dict(), "config_hash": cfg.hash()})
+        logs.append(RunLog(d, tensorboard=False))
+    loop = cfgs[0].loop
+    print(f"sweep: {len(cfgs)} runs of hidio on {cfgs[0].env} in one program, {loop.total_steps} env steps each, "
+          f"{loop.num_envs} envs, replay ratio {cfgs[0].replay_ratio:.1f}; device {jax.devices()[0].device_kind}",
+          flush=True)
+    state = runs.init()
+    t_init = time.perf_counter() - t_start
+    traces0 = TRACE_COUNTS["batched_chunk"]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=loop.total_steps * len(cfgs), unit="step", unit_scale=True, dynamic_ncols=True,
+                   file=sys.stdout, desc=f"{len(cfgs)} runs")
+    steps, next_eval, first_chunk_s = 0, 0, None
+    curves = {n: [] for n in names}
+    try:
+        while steps < loop.total_steps:
+            t0 = time.perf_counter()
+            state, metrics = runs.chunk(state)
+            new_steps = int(state.env_steps[0])
+            dt = time.perf_counter() - t0
+            first_chunk_s = dt if first_chunk_s is None else first_chunk_s
+            done = new_steps >= loop.total_steps
+            evals = None
+            if loop.eval_every and (new_steps >= next_eval or done):
+                evals = jax.device_get(runs.evaluate(state.agent, runs.eval_keys(new_steps)))
+                next_eval = (new_steps // loop.eval_every + 1) * loop.eval_every
+            for r, (name, log) in enumerate(zip(names, logs, strict=True)):
+                record = summarize(run_slice_chunk(metrics, r))
+                record.update(env_steps=new_steps, env_steps_per_s=(new_steps - steps) / dt,
+                              wall_s=time.perf_counter() - t_start)
+                if evals is not None:
+                    ev = eval_summary(run_slice(evals, r), loop.eval_episodes)
+                    record.update({f"eval_{k}": v for k, v in ev.items()})
+                    curves[name].append({"env_steps": new_steps, **ev, "disc_loss": record.get("disc_loss")})
+                log.write(record)
+            if bar is not None:
+                bar.update((new_steps - steps) * len(cfgs))
+                bar.set_postfix({"sps": f"{(new_steps - steps) * len(cfgs) / dt:,.0f}"})
+            steps = new_steps
+    finally:
+        if bar is not None:
+            bar.close()
+        for log in logs:
+            log.close()
+    wall = time.perf_counter() - t_start
+    summary = summarize_sweep(cfgs, names, curves)
+    summary.update({
+        "env": cfgs[0].env, "runs": len(cfgs), "env_steps_per_run": steps, "wall_s": wall, "init_s": t_init,
+        "first_chunk_s": first_chunk_s, "compiles": TRACE_COUNTS["batched_chunk"] - traces0,
+        "device": jax.devices()[0].device_kind, "shared_config": _shared(cfgs), "versions": versions(),
+        "date": datetime.date.today().isoformat()})
+    write_json_atomic(os.path.join(out_dir, "summary.json"), summary)
+    with open(os.path.join(out_dir, "summary.md"), "w") as f:
+        f.write(summary_table(summary))
+    plot(summary, os.path.join(out_dir, "sweep.png"))
+    print(summary_table(summary), flush=True)
+    print(f"sweep done: {len(cfgs)} runs x {steps} env steps in {wall:.0f}s ({summary['compiles']} compile); "
+          f"wrote {out_dir}", flush=True)
+    return summary
+
+
+def run_slice_chunk(metrics, r: int):
+    """Run r's metrics of one chunk: [T, R] -> [T]."""
+    return jax.tree_util.tree_map(lambda x: x[:, r], metrics)
+
+
+def _shared(cfgs) -> dict:
+    from hidio_jax.batched import shared_config
+
+    return shared_config(cfgs)
+
+
+def _auc(curve: list[dict], key: str) -> float:
+    """Area under the eval curve over env steps, divided by the steps spanned (a mean level; 0..1 for success)."""
+    x = np.asarray([p["env_steps"] for p in curve], np.float64)
+    y = np.asarray([p[key] for p in curve], np.float64)
+    if len(x) < 2 or x[-1] == x[0]:
+        return float(y.mean()) if len(y) else float("nan")
+    return float(np.sum((y[1:] + y[:-1]) * np.diff(x)) / 2.0 / (x[-1] - x[0]))
+
+
+def summarize_sweep(cfgs, names, curves) -> dict:
+    groups: dict[tuple, list] = {}
+    for cfg, name in zip(cfgs, names, strict=True):
+        h = cfg.hidio
+        groups.setdefault((h.feature, h.option_length, h.shortsighted), []).append(name)
+    rows = []
+    for (feature, k, ss), members in groups.items():
+        per_seed = [curves[n] for n in members if curves[n]]
+        if not per_seed:
+            continue
+
+        def stat(values):
+            v = np.asarray(values, np.float64)
+            return {"mean": float(v.mean()), "std": float(v.std())}
+
+        rows.append({
+            "feature": feature, "K": k, "shortsighted": ss, "seeds": len(per_seed), "runs": members,
+            "final_success": stat([c[-1]["success_rate"] for c in per_seed]),
+            "auc_success": stat([_auc(c, "success_rate") for c in per_seed]),
+            "final_return": stat([c[-1]["return_mean"] for c in per_seed]),
+            "auc_return": stat([_auc(c, "return_mean") for c in per_seed]),
+            "final_disc_loss": stat([c[-1]["disc_loss"] if c[-1]["disc_loss"] is not None else np.nan
+                                     for c in per_seed]),
+            "curve_env_steps": [p["env_steps"] for p in per_seed[0]],
+            "curve_success": np.mean([[p["success_rate"] for p in c] for c in per_seed], 0).tolist(),
+            "curve_success_std": np.std([[p["success_rate"] for p in c] for c in per_seed], 0).tolist(),
+            "curve_return": np.mean([[p["return_mean"] for p in c] for c in per_seed], 0).tolist(),
+            "curve_return_std": np.std([[p["return_mean"] for p in c] for c in per_seed], 0).tolist()})
+    return {"combinations": rows}
+
+
+def summary_table(summary: dict) -> str:
+    def ms(d, fmt=".3f"):
+        return f"{d['mean']:{fmt}} ± {d['std']:{fmt}}"
+
+    lines = ["| feature | K | worker | seeds | final success | AUC success | final return | AUC return | "
+             "final disc loss |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in summary["combinations"]:
+        lines.append(f"| {r['feature']} | {r['K']} | {r['shortsighted']} | {r['seeds']} | {ms(r['final_success'])} | "
+                     f"{ms(r['auc_success'])} | {ms(r['final_return'], '.2f')} | {ms(r['auc_return'], '.2f')} | "
+                     f"{ms(r['final_disc_loss'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(summary: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = summary["combinations"]
+    panels = sorted({(r["K"], r["shortsighted"]) for r in rows})
+    fig, axes = plt.subplots(2, len(panels), figsize=(4.2 * len(panels), 6.4), squeeze=False, sharex=True)
+    features = list(dict.fromkeys(r["feature"] for r in rows))
+    colours = {f: plt.cm.tab10(i % 10) for i, f in enumerate(features)}
+    for col, (k, ss) in enumerate(panels):
+        for r in rows:
+            if (r["K"], r["shortsighted"]) != (k, ss):
+                continue
+            x = np.asarray(r["curve_env_steps"])
+            for row, key in enumerate(("success", "return")):
+                y, sd = np.asarray(r[f"curve_{key}"]), np.asarray(r[f"curve_{key}_std"])
+                ax = axes[row, col]
+                ax.plot(x, y, color=colours[r["feature"]], label=r["feature"])
+                ax.fill_between(x, y - sd, y + sd, color=colours[r["feature"]], alpha=0.15)
+        axes[0, col].set_title(f"K = {k}, {ss} worker")
+        axes[1, col].set_xlabel("env steps")
+    axes[0, 0].set_ylabel("eval success rate")
+    axes[1, 0].set_ylabel("eval return")
+    axes[0, -1].legend(fontsize=7, loc="best")
+    seeds = max(r["seeds"] for r in rows)
+    fig.suptitle(f"HIDIO feature x K sweep on {summary.get('env', '')}: mean ± std over {seeds} seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _csv(s: str | None, cast=str) -> list:
+    return [cast(v.strip()) for v in (s or "").split(",") if v.strip()]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m experiments.sweep", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="pusher", help=f"one of {list(envs_mjx.NAMES)}")
+    p.add_argument("--features", default=",".join(feats.FEATURES), help="comma-separated discriminator features")
+    p.add_argument("--k", default="1,3,5", help="comma-separated option lengths K")
+    p.add_argument("--shortsighted", default="hard", help="comma-separated worker modes: hard, soft")
+    p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 (with --seed-base: base .. base + N - 1)")
+    p.add_argument("--seed-base", type=int, default=0)
+    p.add_argument("--steps", type=float, required=True, help="env steps per run")
+    p.add_argument("--out", default=None, help="output dir (default runs/sweep_<env>_<time>)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a config field shared by all runs")
+    p.add_argument("--env-set", action="append", metavar="KEY=VALUE", help="a task config field")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.seeds < 1:
+            raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+        env_overrides = None
+        if args.env_set:
+            from hidio_jax.train import _typed_env_overrides
+
+            env_overrides = _typed_env_overrides(args.env, parse_sets(args.env_set, "--env-set"))
+        try:
+            ks = _csv(args.k, int)
+        except ValueError:
+            raise ValueError(f"--k must be comma-separated integers, got {args.k!r}") from None
+        cfgs = grid(args.env, _csv(args.features), ks, _csv(args.shortsighted),
+                    list(range(args.seed_base, args.seed_base + args.seeds)), int(args.steps),
+                    parse_sets(args.set, "--set"), env_overrides)
+        out = args.out or os.path.join(
+            "runs", f"sweep_{cfgs[0].env}_{datetime.datetime.now():%Y%m%d-%H%M%S}")
+        if os.path.exists(os.path.join(out, "summary.json")):
+            raise ValueError(f"{out!r} holds a finished sweep already; choose another --out")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    run_sweep(cfgs, out, progress=not args.no_progress)
+    with open(os.path.join(out, "command.json"), "w") as f:
+        json.dump({"argv": sys.argv[1:] if argv is None else list(argv)}, f)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

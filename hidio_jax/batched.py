@@ -1,0 +1,112 @@
+"""Many runs of one config family trained in one compiled program: their states stacked on a leading run axis
+and the loop's iteration vmapped over it, as PureJaxRL trains many seeds at once.
+
+Runs may differ in `VARYING`: loop.seed (a key in the state) and, for HIDIO, hidio.option_length (K),
+hidio.feature and hidio.shortsighted (`OptionHypers` values in the state; shapes hold the largest K and the
+longest feature, zero padded). Every other field must match, since it fixes a shape (envs, replay, networks,
+batch) or is a constant of the program (learning rates, gamma, warm-up). Each run starts from the state it
+would start from alone (`Trainer.init` with its own agent, zero padded) and takes the same keys, so it gives
+the results it gives alone up to float rounding (tests/test_sweep.py states the tolerance).
+
+    runs = BatchedRuns.build([cfg_a, cfg_b, ...])
+    state = runs.init()                      # leaves [R, ...]
+    state, metrics = runs.chunk(state)       # one jitted, donated call: scan(vmap(iteration)); metrics [T, R]
+    evals = runs.evaluate(state.agent, keys) # [R] per-run evaluation
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from hidio_jax.config import ExperimentConfig
+from hidio_jax.evaluate import make_evaluator
+from hidio_jax.experiment import build
+from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState
+
+VARYING = ("loop.seed", "hidio.option_length", "hidio.feature", "hidio.shortsighted")
+
+
+def shared_config(configs: list[ExperimentConfig]) -> dict:
+    """The flattened config that all runs share; raises ValueError naming a field in which two runs differ."""
+    if not configs:
+        raise ValueError("no runs to batch")
+    flat = [_flatten(c.to_dict()) for c in configs]
+    for key in flat[0]:
+        if key in VARYING:
+            continue
+        values = {repr(f.get(key)) for f in flat}
+        if len(values) > 1:
+            raise ValueError(f"runs batched into one program may differ only in {list(VARYING)}; "
+                             f"they differ in {key}: {sorted(values)}")
+    return {k: v for k, v in flat[0].items() if k not in VARYING}
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchedRuns:
+    configs: tuple[ExperimentConfig, ...]
+    env: Any
+    agent: Any  # the family's agent: shapes for every run
+    run_agents: tuple  # one per run: the family's shapes, the run's own option settings
+    trainer: Trainer
+    evaluate_one: Any  # unjitted (agent_state, key) -> metrics, for one run
+    chunk: Any = dataclasses.field(init=False, repr=False, compare=False)
+    evaluate: Any = dataclasses.field(init=False, repr=False, compare=False)
+
+    @classmethod
+    def build(cls, configs: list[ExperimentConfig]) -> BatchedRuns:
+        configs = tuple(configs)
+        shared_config(list(configs))
+        base = build(configs[0])
+        agent = base.agent
+        run_agents = (agent,) * len(configs)
+        if configs[0].algo == "hidio":
+            hs = [c.hidio for c in configs]
+            features = tuple(dict.fromkeys(h.feature for h in hs))
+            agent = agent.with_shapes(max(h.option_length for h in hs), min(h.option_length for h in hs), features)
+            run_agents = tuple(agent.with_run(h.option_length, h.feature, h.shortsighted) for h in hs)
+        trainer = dataclasses.replace(base.trainer, agent=agent)
+        loop = configs[0].loop
+        evaluate_one = make_evaluator(base.env, agent, loop.eval_episodes, loop.action_repeat, jit=False)
+        return cls(configs, base.env, agent, run_agents, trainer, evaluate_one)
+
+    def __post_init__(self):
+        object.__setattr__(self, "chunk", jax.jit(self._chunk, donate_argnums=0))
+        object.__setattr__(self, "evaluate", jax.jit(jax.vmap(self.evaluate_one)))
+
+    @property
+    def num_runs(self) -> int:
+        return len(self.configs)
+
+    def init(self) -> TrainState:
+        """Every run's state as it would start alone (seed from its config), stacked on a leading run axis."""
+        states = [self.trainer.init(jax.random.PRNGKey(c.loop.seed), agent=a)
+                  for c, a in zip(self.configs, self.run_agents, strict=True)]
+        return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+
+    def _chunk(self, ts: TrainState):
+        TRACE_COUNTS["batched_chunk"] += 1
+        iteration = jax.vmap(self.trainer.iteration)
+        return jax.lax.scan(lambda s, _: iteration(s), ts, None, length=self.trainer.scan_iterations)
+
+    def eval_keys(self, env_steps: int) -> jax.Array:
+        """Each run's eval key, as `hidio_jax.train.run` draws it for that run alone."""
+        return jnp.stack([jax.random.fold_in(jax.random.PRNGKey(c.loop.seed + 1), env_steps) for c in self.configs])
+
+
+def run_slice(tree, r: int):
+    """Run r's part of a stacked state or of per-run metrics (run axis first; chunk metrics: [T, R] -> [T])."""
+    return jax.tree_util.tree_map(lambda x: x[r], tree)
