@@ -4,7 +4,7 @@
 # BUDGET_S: the seconds the whole command may take (default 570).
 : "${OUT:?set OUT}" "${BUDGET_S:=570}"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-timeout 230 python3 -m experiments.bench.sac_vs_brax --task pusher --steps 600000 2>&1 | tail -n 12
+timeout 300 python3 -m experiments.bench.sac_vs_brax --task pusher --steps 600000 2>&1 | tail -n 12
 left=$((BUDGET_S - SECONDS - 75))  # eval, option picture and tarball after training
 echo "training for at most ${left}s"
 TRAIN_S=$left bash scripts/gpu_pusher_hidio.sh
