@@ -33,7 +33,7 @@ import numpy as np
 import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
-from hidio_jax.batched import BatchedRuns, run_slice
+from hidio_jax.batched import BatchedRuns, run_slice, shared_config
 from hidio_jax.loop import TRACE_COUNTS, summarize
 from hidio_jax.run_log import RunLog, versions, write_json_atomic
 from hidio_jax.train import eval_summary, parse_sets
@@ -111,8 +111,9 @@ def run_sweep(cfgs: list[config_lib.ExperimentConfig], out_dir: str, progress: b
             if loop.eval_every and (new_steps >= next_eval or done):
                 evals = jax.device_get(runs.evaluate(state.agent, runs.eval_keys(new_steps)))
                 next_eval = (new_steps // loop.eval_every + 1) * loop.eval_every
+            metrics = jax.device_get(metrics)  # once per chunk, then sliced on the host
             for r, (name, log) in enumerate(zip(names, logs, strict=True)):
-                record = summarize(run_slice_chunk(metrics, r))
+                record = summarize(run_slice(metrics, r, axis=1))
                 record.update(env_steps=new_steps, env_steps_per_s=(new_steps - steps) / dt,
                               wall_s=time.perf_counter() - t_start)
                 if evals is not None:
@@ -134,7 +135,7 @@ def run_sweep(cfgs: list[config_lib.ExperimentConfig], out_dir: str, progress: b
     summary.update({
         "env": cfgs[0].env, "runs": len(cfgs), "env_steps_per_run": steps, "wall_s": wall, "init_s": t_init,
         "first_chunk_s": first_chunk_s, "compiles": TRACE_COUNTS["batched_chunk"] - traces0,
-        "device": jax.devices()[0].device_kind, "shared_config": _shared(cfgs), "versions": versions(),
+        "device": jax.devices()[0].device_kind, "shared_config": shared_config(cfgs), "versions": versions(),
         "date": datetime.date.today().isoformat()})
     write_json_atomic(os.path.join(out_dir, "summary.json"), summary)
     with open(os.path.join(out_dir, "summary.md"), "w") as f:
@@ -144,17 +145,6 @@ def run_sweep(cfgs: list[config_lib.ExperimentConfig], out_dir: str, progress: b
     print(f"sweep done: {len(cfgs)} runs x {steps} env steps in {wall:.0f}s ({summary['compiles']} compile); "
           f"wrote {out_dir}", flush=True)
     return summary
-
-
-def run_slice_chunk(metrics, r: int):
-    """Run r's metrics of one chunk: [T, R] -> [T]."""
-    return jax.tree_util.tree_map(lambda x: x[:, r], metrics)
-
-
-def _shared(cfgs) -> dict:
-    from hidio_jax.batched import shared_config
-
-    return shared_config(cfgs)
 
 
 def _auc(curve: list[dict], key: str) -> float:

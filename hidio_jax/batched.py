@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from hidio_jax.config import ExperimentConfig
-from hidio_jax.evaluate import make_evaluator
+from hidio_jax.evaluate import eval_key, make_evaluator
 from hidio_jax.experiment import build
 from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState
 
@@ -104,9 +104,9 @@ class BatchedRuns:
 
     def eval_keys(self, env_steps: int) -> jax.Array:
         """Each run's eval key, as `hidio_jax.train.run` draws it for that run alone."""
-        return jnp.stack([jax.random.fold_in(jax.random.PRNGKey(c.loop.seed + 1), env_steps) for c in self.configs])
+        return jnp.stack([eval_key(c.loop.seed, env_steps) for c in self.configs])
 
 
-def run_slice(tree, r: int):
-    """Run r's part of a stacked state or of per-run metrics (run axis first; chunk metrics: [T, R] -> [T])."""
-    return jax.tree_util.tree_map(lambda x: x[r], tree)
+def run_slice(tree, r: int, axis: int = 0):
+    """Run r's part of a stacked state or evaluation (run axis 0), or of a chunk's metrics ([T, R]: axis 1)."""
+    return jax.tree_util.tree_map(lambda x: x.take(r, axis=axis), tree)

@@ -51,6 +51,12 @@ def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat
     return jax.jit(evaluate) if jit else evaluate
 
 
+def eval_key(seed: int, env_steps: int) -> jax.Array:
+    """The key of the evaluation at `env_steps` of a run of `seed`: a function of those two alone, so that a
+    resumed run, and a run inside a sweep, evaluate as the same run trained unbroken and alone."""
+    return jax.random.fold_in(jax.random.PRNGKey(seed + 1), env_steps)
+
+
 def binomial_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
     """Wilson score interval for a success rate (95% by default); sound at 0% and 100% too."""
     if n <= 0:

@@ -25,7 +25,7 @@ import jax
 import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
 from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
-from hidio_jax.evaluate import binomial_ci
+from hidio_jax.evaluate import binomial_ci, eval_key
 from hidio_jax.experiment import build
 from hidio_jax.loop import summarize
 from hidio_jax.run_log import RunLog, versions, write_json_atomic
@@ -133,9 +133,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
                           env_steps_per_s=(new_steps - steps) / dt, wall_s=time.perf_counter() - t_start)
             done = new_steps >= cfg.loop.total_steps
             if next_eval is not None and (new_steps >= next_eval or done):
-                # The eval key depends only on (seed, env steps): a resumed run evaluates as an unbroken one.
-                k_eval = jax.random.fold_in(jax.random.PRNGKey(cfg.loop.seed + 1), new_steps)
-                last_eval = evaluation(exp, state.agent, k_eval)
+                last_eval = evaluation(exp, state.agent, eval_key(cfg.loop.seed, new_steps))
                 record.update({f"eval_{k}": v for k, v in last_eval.items()})
                 next_eval = (new_steps // every + 1) * every
                 log.plot(f"{cfg.algo} on {cfg.env}")
