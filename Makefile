@@ -28,7 +28,7 @@ FRAMES ?= 60
 OUT ?=
 TIME_LIMIT ?=
 
-.PHONY: venv test lint train eval sweep reproduce bench-sweep bench-learner render bench-envs agreement clean
+.PHONY: venv test lint train eval sweep reproduce bench-sweep bench-learner bench-loop render bench-envs agreement clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -59,21 +59,28 @@ eval: $(STAMP)
 	$(BIN)/python -m hidio_jax.eval_checkpoint --ckpt $(CKPT) --episodes $(EPISODES) --seed $(or $(SEED),0)
 
 # make sweep ENV=pusher FEATURES=state,action,state_diff,state_action,state_concat,action_concat K=1,3,5 SEEDS=3 \
-#            STEPS=300000 [SHORTSIGHTED=hard,soft] [OUT=runs/sweep_x] [ARGS="--set loop.num_envs=16 ..."]
+#            STEPS=300000 [SHORTSIGHTED=hard,soft] [OUT=runs/sweep_x] [DEVICES=n: the runs spread over n devices]
+#            [ARGS="--set loop.num_envs=16 ..."]
 sweep: $(STAMP)
 	@test -n "$(STEPS)" || { echo "make sweep: set STEPS=<env steps per run>" >&2; exit 2; }
 	$(BIN)/python -m experiments.sweep --env $(or $(ENV),pusher) --steps $(STEPS) $(if $(FEATURES),--features $(FEATURES)) \
 	  $(if $(K),--k $(K)) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(SHORTSIGHTED),--shortsighted $(SHORTSIGHTED)) \
-	  $(if $(SEED),--seed-base $(SEED)) $(if $(OUT),--out $(OUT)) $(ARGS)
+	  $(if $(SEED),--seed-base $(SEED)) $(if $(OUT),--out $(OUT)) $(if $(DEVICES),--devices $(DEVICES)) $(ARGS)
 
 # make reproduce ENV=pusher [SEEDS=3] [TIME_LIMIT=540] [ARGS="--methods hidio_state_action,sac"]: the paper's runs
 # of one task, resumable (a call stops checkpointed at TIME_LIMIT seconds; the next goes on); experiments/reproduce
 reproduce: $(STAMP)
 	$(BIN)/python -m experiments.reproduce --task $(or $(ENV),pusher) $(if $(SEEDS),--seeds $(SEEDS)) \
-	  $(if $(TIME_LIMIT),--time-limit $(TIME_LIMIT)) $(if $(OUT),--out $(OUT)) $(ARGS)
+	  $(if $(TIME_LIMIT),--time-limit $(TIME_LIMIT)) $(if $(OUT),--out $(OUT)) $(if $(DEVICES),--devices $(DEVICES)) \
+	  $(ARGS)
 
 bench-learner: $(STAMP)
 	$(BIN)/python -m experiments.bench.learner
+
+# make bench-loop [ENV=pusher] [ARGS="--ratios 1,8,64 --brax --raw"]: the training loop's env steps/s, its time
+# split, compile time and memory (issue #7); on the GPU machine see scripts/gpu_flags.sh
+bench-loop: $(STAMP)
+	$(BIN)/python -m experiments.bench.loop --task $(or $(ENV),pusher) $(ARGS)
 
 bench-sweep: $(STAMP)
 	$(BIN)/python -m experiments.bench.sweep_cpu

@@ -72,16 +72,17 @@ def grid(env: str, features, ks, shortsighted, seeds, steps: int, overrides: dic
 
 
 def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out_dir: str, progress: bool = True,
-                  time_limit_s: float | None = None) -> dict:
+                  time_limit_s: float | None = None, devices: int = 1) -> dict:
     """Train the runs in one program, each logging to out_dir/runs/<name>/metrics.jsonl, checkpointing the
     stacked state under out_dir/checkpoints every loop.checkpoint_every env steps (and at the end, and when the
     time limit stops it); a call on an out_dir holding checkpoints of the same runs resumes from the latest.
+    `devices`: the runs spread over this many local devices (hidio_jax/batched.py).
     Returns {"finished", "env_steps", "curves" (name -> eval points, from the metrics files), timings}."""
     from hidio_jax import checkpoint as ckpt
     from hidio_jax import replay as rb
 
     t_start = time.perf_counter()
-    runs = BatchedRuns.build(cfgs)
+    runs = BatchedRuns.build(cfgs, devices)
     if len(set(names)) != len(names):
         raise ValueError(f"the sweep repeats a combination: {sorted(n for n in names if names.count(n) > 1)}")
     loop = cfgs[0].loop
@@ -172,10 +173,10 @@ def eval_curve(run_dir: str) -> list[dict]:
             for r in load_evals(os.path.join(run_dir, "metrics.jsonl"))]
 
 
-def run_sweep(cfgs: list[config_lib.ExperimentConfig], out_dir: str, progress: bool = True) -> dict:
+def run_sweep(cfgs: list[config_lib.ExperimentConfig], out_dir: str, progress: bool = True, devices: int = 1) -> dict:
     """Train every config in one program; write per-run metrics, the summary and the plot. Returns the summary."""
     names = [run_name(c.hidio.feature, c.hidio.option_length, c.hidio.shortsighted, c.loop.seed) for c in cfgs]
-    t = train_batched(cfgs, names, out_dir, progress)
+    t = train_batched(cfgs, names, out_dir, progress, devices=devices)
     summary = summarize_sweep(cfgs, names, t["curves"])
     summary.update({
         "env": cfgs[0].env, "runs": len(cfgs), "env_steps_per_run": t["env_steps"], "wall_s": t["wall_s"],
@@ -295,6 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output dir (default runs/sweep_<env>_<time>)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a config field shared by all runs")
     p.add_argument("--env-set", action="append", metavar="KEY=VALUE", help="a task config field")
+    p.add_argument("--devices", type=int, default=1,
+                   help="spread the runs over this many local devices (a divisor of the number of runs)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -304,6 +307,8 @@ def main(argv=None) -> int:
     try:
         if args.seeds < 1:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+        if args.devices < 1:
+            raise ValueError(f"--devices must be >= 1, got {args.devices}")
         env_overrides = None
         if args.env_set:
             from hidio_jax.train import _typed_env_overrides
@@ -320,10 +325,13 @@ def main(argv=None) -> int:
             "runs", f"sweep_{cfgs[0].env}_{datetime.datetime.now():%Y%m%d-%H%M%S}")
         if os.path.exists(os.path.join(out, "summary.json")):
             raise ValueError(f"{out!r} holds a finished sweep already; choose another --out")
+        if len(cfgs) % args.devices:
+            raise ValueError(f"{len(cfgs)} runs do not spread evenly over --devices {args.devices}: "
+                             f"use a divisor of {len(cfgs)}")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    run_sweep(cfgs, out, progress=not args.no_progress)
+    run_sweep(cfgs, out, progress=not args.no_progress, devices=args.devices)
     with open(os.path.join(out, "command.json"), "w") as f:
         json.dump({"argv": sys.argv[1:] if argv is None else list(argv)}, f)
     return 0

@@ -12,6 +12,10 @@ the results it gives alone up to float rounding (tests/test_sweep.py states the 
     state = runs.init()                      # leaves [R, ...]
     state, metrics = runs.chunk(state)       # one jitted, donated call: scan(vmap(iteration)); metrics [T, R]
     evals = runs.evaluate(state.agent, keys) # [R] per-run evaluation
+
+On several devices (`BatchedRuns.build(configs, devices=N)`) the runs are spread over them, R / N per device:
+the run axis is sharded and each device vmaps over its own runs under shard_map, with no communication between
+devices (the runs are independent), so a run's result does not depend on where it trains.
 """
 
 from __future__ import annotations
@@ -21,7 +25,9 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+from jax.sharding import PartitionSpec as P
 
+from hidio_jax import parallel
 from hidio_jax.config import ExperimentConfig
 from hidio_jax.evaluate import eval_key, make_evaluator
 from hidio_jax.experiment import build
@@ -63,16 +69,23 @@ class BatchedRuns:
     run_agents: tuple  # one per run: the family's shapes, the run's own option settings
     trainer: Trainer
     evaluate_one: Any  # unjitted (agent_state, key) -> metrics, for one run
+    mesh: Any = None  # several devices: the run axis is sharded over this 1-D mesh
     chunk: Any = dataclasses.field(init=False, repr=False, compare=False)
     evaluate: Any = dataclasses.field(init=False, repr=False, compare=False)
 
     @classmethod
-    def build(cls, configs: list[ExperimentConfig]) -> BatchedRuns:
+    def build(cls, configs: list[ExperimentConfig], devices: int = 1) -> BatchedRuns:
+        """`devices`: spread the runs over this many local devices (a multiple of them each)."""
         configs = tuple(configs)
         shared_config(list(configs))
         if configs[0].loop.devices > 1:
-            raise ValueError(f"runs batched into one program train on one device; loop.devices="
-                             f"{configs[0].loop.devices} is not supported there (use 1)")
+            raise ValueError(f"runs batched into one program are spread over devices by run, not split by env; "
+                             f"loop.devices={configs[0].loop.devices} is not supported there (use 1, and "
+                             f"devices= for the runs)")
+        if devices < 1 or len(configs) % devices:
+            raise ValueError(f"{len(configs)} runs do not spread evenly over devices={devices}: "
+                             f"use a divisor of {len(configs)}")
+        mesh = parallel.make_mesh(devices) if devices > 1 else None
         base = build(configs[0])
         agent = base.agent
         run_agents = (agent,) * len(configs)
@@ -84,11 +97,16 @@ class BatchedRuns:
         trainer = dataclasses.replace(base.trainer, agent=agent)
         loop = configs[0].loop
         evaluate_one = make_evaluator(base.env, agent, loop.eval_episodes, loop.action_repeat, jit=False)
-        return cls(configs, base.env, agent, run_agents, trainer, evaluate_one)
+        return cls(configs, base.env, agent, run_agents, trainer, evaluate_one, mesh)
 
     def __post_init__(self):
-        object.__setattr__(self, "chunk", jax.jit(self._chunk, donate_argnums=0))
-        object.__setattr__(self, "evaluate", jax.jit(jax.vmap(self.evaluate_one)))
+        chunk, evaluate = self._chunk, jax.vmap(self.evaluate_one)
+        if self.mesh is not None:
+            runs, steps_runs = P(parallel.AXIS), P(None, parallel.AXIS)  # state [R, ...]; metrics [T, R]
+            chunk = parallel.shard_map(chunk, self.mesh, (runs,), (runs, steps_runs))
+            evaluate = parallel.shard_map(evaluate, self.mesh, (runs, runs), runs)
+        object.__setattr__(self, "chunk", jax.jit(chunk, donate_argnums=0))
+        object.__setattr__(self, "evaluate", jax.jit(evaluate))
 
     @property
     def num_runs(self) -> int:
@@ -98,7 +116,10 @@ class BatchedRuns:
         """Every run's state as it would start alone (seed from its config), stacked on a leading run axis."""
         states = [self.trainer.init(jax.random.PRNGKey(c.loop.seed), agent=a)
                   for c, a in zip(self.configs, self.run_agents, strict=True)]
-        return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+        state = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+        if self.mesh is None:
+            return state
+        return parallel.place(state, self.mesh, jax.tree_util.tree_map(lambda _: P(parallel.AXIS), state))
 
     def _chunk(self, ts: TrainState):
         TRACE_COUNTS["batched_chunk"] += 1

@@ -105,7 +105,9 @@ class LoopConfig:
     def scan_iterations(self) -> int:
         if self.iterations_per_call:
             return self.iterations_per_call
-        return max(1, self.log_every // self.env_steps_per_iteration)
+        # Never more than the run needs: a short run would otherwise overshoot total_steps by a whole chunk.
+        needed = -(-self.total_steps // self.env_steps_per_iteration)
+        return max(1, min(self.log_every // self.env_steps_per_iteration, needed))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -40,19 +40,36 @@ def last_record(run_dir: str) -> dict:
     return last
 
 
+def _records(path: str) -> list[dict]:
+    if not os.path.isfile(path):
+        return []
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
 class RunLog:
+    """metrics.jsonl, TensorBoard and curve.png of a run dir. Several hosts (`--distributed`) train one run, and
+    only process 0 writes them: every process computes the same records."""
+
     def __init__(self, run_dir: str, tensorboard: bool = True):
+        import jax
+
         self.dir = run_dir
+        self.primary = jax.process_index() == 0
         os.makedirs(run_dir, exist_ok=True)
-        self._jsonl = open(os.path.join(run_dir, "metrics.jsonl"), "a")
+        self._jsonl = open(os.path.join(run_dir, "metrics.jsonl"), "a") if self.primary else None
         self._tb = None
-        if tensorboard:
+        if tensorboard and self.primary:
             from tensorboardX import SummaryWriter
 
             self._tb = SummaryWriter(os.path.join(run_dir, "tb"))
-        self.evals: list[dict] = []
+        # A resumed run's curve starts from the evaluations its earlier commands logged.
+        self.evals: list[dict] = [r for r in _records(os.path.join(run_dir, "metrics.jsonl"))
+                                  if "eval_success_rate" in r]
 
     def write(self, record: dict) -> None:
+        if not self.primary:
+            return
         self._jsonl.write(json.dumps(record) + "\n")
         self._jsonl.flush()
         if self._tb is not None:
@@ -64,18 +81,20 @@ class RunLog:
             self.evals.append(record)
 
     def plot(self, title: str) -> str | None:
-        if not self.evals:
+        if not self.evals or not self.primary:
             return None
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        steps = [e["env_steps"] for e in self.evals]
+        # A resume re-logs the steps after its checkpoint: the later record of a step is the one that counts.
+        evals = sorted({e["env_steps"]: e for e in self.evals}.values(), key=lambda e: e["env_steps"])
+        steps = [e["env_steps"] for e in evals]
         fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
-        ax[0].plot(steps, [e["eval_success_rate"] for e in self.evals], marker="o")
+        ax[0].plot(steps, [e["eval_success_rate"] for e in evals], marker="o")
         ax[0].set(xlabel="env steps", ylabel="success rate (deterministic)", ylim=(-0.02, 1.02), title=title)
-        ax[1].plot(steps, [e["eval_return_mean"] for e in self.evals], marker="o", color="C1")
+        ax[1].plot(steps, [e["eval_return_mean"] for e in evals], marker="o", color="C1")
         ax[1].set(xlabel="env steps", ylabel="episode return", title=title)
         for a in ax:
             a.grid(alpha=0.3)
@@ -87,6 +106,7 @@ class RunLog:
         return path
 
     def close(self) -> None:
-        self._jsonl.close()
+        if self._jsonl is not None:
+            self._jsonl.close()
         if self._tb is not None:
             self._tb.close()

@@ -142,8 +142,9 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
                 last_eval = evaluation(exp, state.agent, eval_key(cfg.loop.seed, new_steps))
                 record.update({f"eval_{k}": v for k, v in last_eval.items()})
                 next_eval = (new_steps // every + 1) * every
-                log.plot(f"{cfg.algo} on {cfg.env}")
             log.write(record)
+            if "eval_success_rate" in record:  # after the write, so that the curve holds this evaluation
+                log.plot(f"{cfg.algo} on {cfg.env}")
             if saver and (new_steps >= next_save or done or out_of_time):
                 saver.save(new_steps, state, cfg, exp.agent.policy_params(state.agent), with_replay)
                 next_save = (new_steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every
@@ -224,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: the paper's)")
     p.add_argument("--devices", type=int, default=None,
                    help="data parallel over this many local devices (envs and batch split, gradients averaged)")
+    p.add_argument("--distributed", action="store_true",
+                   help="several hosts: jax.distributed.initialize() first (coordinator and process ids from the "
+                        "cluster's environment); --devices then counts every host's devices")
     p.add_argument("--feature", default=None, help="HIDIO discriminator feature (default state_action)")
     p.add_argument("--k", type=int, default=None, help="HIDIO option length K (default 3)")
     p.add_argument("--shortsighted", default=None, help="HIDIO worker discount: hard or soft")
@@ -241,6 +245,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.distributed:  # before any other jax call: it fixes the device list
+        jax.distributed.initialize()
     if args.steps is not None:
         args.steps = int(args.steps)
     from hidio_jax.checkpoint import CheckpointError

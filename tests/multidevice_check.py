@@ -96,6 +96,44 @@ def training_check(out: str) -> dict:
             "eval_success": a[384].get("eval_success_rate"), "devices": len(jax.devices())}
 
 
+def spread_check(out: str) -> dict:
+    """Four SAC seeds batched into one program (experiments.sweep.train_batched), on one device straight, and
+    spread one run per device, cut after a chunk and resumed from the sharded checkpoint: the same metrics."""
+    from experiments.sweep import train_batched
+
+    overrides = {"loop.num_envs": 4, "loop.rollout_length": 4, "loop.updates_per_iteration": 2,
+                 "sac.batch_size": 16, "sac.hidden": (16, 16), "loop.warmup_steps": 16, "loop.replay_size": 256,
+                 "loop.iterations_per_call": 3, "loop.eval_every": 48, "loop.eval_episodes": 2,
+                 "loop.checkpoint_every": 48}
+
+    def configs(total):
+        return [config_lib.experiment_config("reacher", "sac", {**overrides, "loop.seed": s,
+                                                                "loop.total_steps": total}) for s in range(4)]
+
+    names = [f"s{s}" for s in range(4)]
+    train_batched(configs(96), names, os.path.join(out, "one"), progress=False)
+    spread = os.path.join(out, "spread")
+    train_batched(configs(48), names, spread, progress=False, devices=4)
+    resumed = train_batched(configs(96), names, spread, progress=False, devices=4)
+
+    def records(d):
+        with open(os.path.join(d, "metrics.jsonl")) as f:
+            return [{k: v for k, v in json.loads(line).items() if k not in ("env_steps_per_s", "wall_s",
+                                                                             "total_wall_s")} for line in f]
+
+    worst, keys_match = 0.0, True
+    for n in names:
+        a, b = records(os.path.join(out, "one", "runs", n)), records(os.path.join(spread, "runs", n))
+        keys_match &= [sorted(r) for r in a] == [sorted(r) for r in b]
+        for ra, rb in zip(a, b, strict=True):
+            for k, v in ra.items():
+                v, w = np.asarray(v, np.float64), np.asarray(rb[k], np.float64)
+                worst = max(worst, float(np.max(np.abs(v - w) / np.maximum(1.0, np.abs(v)))))
+    return {"records": len(records(os.path.join(spread, "runs", "s0"))), "keys_match": keys_match,
+            "max_rel_diff": worst, "finished": resumed["finished"]}
+
+
 if __name__ == "__main__":
-    findings = {"learner": learner_split_check(), "replicas": replicas_check(), "training": training_check(sys.argv[1])}
+    findings = {"learner": learner_split_check(), "replicas": replicas_check(), "training": training_check(sys.argv[1]),
+                "spread": spread_check(sys.argv[1])}
     print(json.dumps(findings, default=lambda x: float(np.asarray(x))))

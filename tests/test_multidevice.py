@@ -1,7 +1,8 @@
 """Data parallel training (hidio_jax/parallel.py) on 4 host devices, in a subprocess (the device count is fixed
 when XLA starts): the same global batch gives the same update on 1 and on 4 devices (params within 1e-6, float
 rounding of the averaged gradient), the devices hold the same params and different envs after training, and a
-4-device HIDIO run cut and resumed from its checkpoint gives the metrics of the unbroken run, bit for bit.
+4-device HIDIO run cut and resumed from its checkpoint gives the metrics of the unbroken run, bit for bit, and a
+batched group of runs spread one per device trains as it does on one device.
 Also: bad device settings are refused before anything runs."""
 
 import json
@@ -45,6 +46,15 @@ def test_four_device_hidio_run_resumes_bit_for_bit(findings):
     assert f["same_metrics"]
 
 
+def test_runs_spread_over_four_devices_train_as_on_one(findings):
+    """A batched group spread one run per device (cut and resumed from its sharded checkpoint) against the same
+    group on one device: every logged metric and eval within 1e-5 relative (vmapping 1 run instead of 4 only
+    changes the float rounding of the batched kernels: up to 4e-6 was seen)."""
+    f = findings["spread"]
+    assert f["finished"] and f["records"] == 2 and f["keys_match"]
+    assert f["max_rel_diff"] < 1e-5
+
+
 def test_bad_device_settings_are_refused():
     with pytest.raises(ValueError, match="does not split over loop.devices=4"):
         config_lib.experiment_config("reacher", "sac", {"loop.devices": 4, "loop.num_envs": 6}).validate()
@@ -57,5 +67,7 @@ def test_bad_device_settings_are_refused():
         parallel.make_mesh(2)
     from hidio_jax.batched import BatchedRuns
 
-    with pytest.raises(ValueError, match="train on one device; loop.devices=4"):
+    with pytest.raises(ValueError, match="spread over devices by run, not split by env; loop.devices=4"):
         BatchedRuns.build([config_lib.experiment_config("reacher", "hidio", {"loop.devices": 4, "loop.num_envs": 8})])
+    with pytest.raises(ValueError, match=r"3 runs do not spread evenly over devices=2: use a divisor of 3"):
+        BatchedRuns.build([config_lib.experiment_config("reacher", "sac", {"loop.seed": s}) for s in range(3)], 2)

@@ -4,9 +4,10 @@ in the timed part, the ceiling of the training loop at a high replay ratio.
     python -m experiments.bench.learner [--task pusher] [--algos sac,hidio] [--batches 256,1024,2048,8192]
                                         [--updates 256] [--num-envs 1024] [--set sac.hidden=256,256 ...]
 
-The replay is filled once by a random-action rollout of the real task (so the sampled windows and option
-transitions are real), then `updates` calls of `agent.update` are scanned in one jitted program, as the loop runs
-them, and timed on the second call. `kernels/update` counts the instructions of the scanned body in the optimised
+The replay is synthetic (`synthetic_replay`): random values of the real record shapes with a consistent option
+clock, so no physics is compiled or run and the figure is the learner's alone. Then `updates` calls of
+`agent.update` are scanned in one jitted program, as the loop runs them, and timed on the second call.
+`kernels/update` counts the instructions of the scanned body in the optimised
 HLO that launch work (fusions, gemms and other custom calls, gathers, ...; not tuples, bitcasts or parameters): on
 a GPU, where a small update is bound by launches rather than arithmetic, it is the figure to bring down.
 Writes experiments/results/learner_{cpu,gpu}.json.
@@ -20,6 +21,7 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
 
 import envs_mjx
 from experiments.bench.common import device_name, on_gpu, stamp, write_json
@@ -45,31 +47,63 @@ def body_kernels(hlo_text: str) -> tuple[int, int]:
     return best
 
 
+def synthetic_records(record, rows: int, key: jax.Array, option_length: int):
+    """`rows` steps of records shaped like `record` (leaves [num_envs, ...]): uniform floats, no terminations, and
+    for HIDIO an option clock k = t mod K with its option ends, so that windows and option transitions are laid out
+    as a rollout lays them out."""
+    flat, tree = jax.tree_util.tree_flatten_with_path(record)
+    keys = jax.random.split(key, len(flat))
+    clock = jnp.arange(rows) % option_length
+    out = []
+    for (path, leaf), k in zip(flat, keys, strict=True):
+        name = getattr(path[-1], "key", None)
+        shape = (rows, *leaf.shape)
+        if name in ("k", "option_end"):
+            x = clock if name == "k" else clock == option_length - 1
+            x = jnp.broadcast_to(x.reshape((rows,) + (1,) * leaf.ndim), shape)
+        elif name == "termination" or not jnp.issubdtype(leaf.dtype, jnp.floating):
+            x = jnp.zeros(shape)
+        else:
+            x = jax.random.uniform(k, shape, minval=-1.0, maxval=1.0)
+        out.append(x.astype(leaf.dtype))
+    return jax.tree_util.tree_unflatten(tree, out)
+
+
+def synthetic_replay(exp, key: jax.Array, rows: int):
+    """The trainer's initial state with its replay holding `rows` synthetic steps of every env."""
+    state = exp.trainer.init(key)
+    records = synthetic_records(exp.trainer._cache["record"], rows, jax.random.fold_in(key, 1),
+                                getattr(exp.agent, "option_length", 1))
+    return state.replace(replay=jax.jit(exp.agent.insert)(state.replay, records))
+
+
+def time_scanned(fn, args, count: int) -> tuple[float, float, object]:
+    """(seconds per call of a jitted fn, its compile seconds, the compiled program), timed on the second call."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))
+    t0 = time.perf_counter()
+    jax.block_until_ready(compiled(*args))
+    return (time.perf_counter() - t0) / count, compile_s, compiled
+
+
 def bench_one(task: str, algo: str, batch: int, updates: int, num_envs: int, overrides: dict) -> dict:
+    rows = 64
     cfg = config_lib.experiment_config(task, algo, {
-        "loop.num_envs": num_envs, "loop.rollout_length": 32, "loop.updates_per_iteration": 0,
-        "loop.replay_size": 64 * num_envs, "loop.warmup_steps": 1 << 30, "loop.iterations_per_call": 1,
+        "loop.num_envs": num_envs, "loop.rollout_length": 1, "loop.updates_per_iteration": 0,
+        "loop.replay_size": rows * num_envs, "loop.warmup_steps": 0, "loop.iterations_per_call": 1,
         "sac.batch_size": batch, "loop.eval_episodes": 1, **overrides})
     exp = build(cfg)
-    state = exp.trainer.init(jax.random.PRNGKey(0))
-    state, _ = exp.trainer.chunk(state)  # a random-action rollout fills the replay
+    state = synthetic_replay(exp, jax.random.PRNGKey(0), rows)
     agent = exp.agent
 
     def run(agent_state, replay, key):
         return jax.lax.scan(lambda s, k: agent.update(s, replay, k), agent_state, jax.random.split(key, updates))
 
-    fn = jax.jit(run)
-    t0 = time.perf_counter()
-    compiled = fn.lower(state.agent, state.replay, jax.random.PRNGKey(1)).compile()
-    compile_s = time.perf_counter() - t0
-    out = compiled(state.agent, state.replay, jax.random.PRNGKey(1))
-    jax.block_until_ready(out)
-    t0 = time.perf_counter()
-    out = compiled(out[0], state.replay, jax.random.PRNGKey(2))
-    jax.block_until_ready(out)
-    wall = time.perf_counter() - t0
+    wall, compile_s, compiled = time_scanned(run, (state.agent, state.replay, jax.random.PRNGKey(1)), updates)
     kernels, conds = body_kernels(compiled.as_text())
-    return {"algo": algo, "batch": batch, "updates_per_s": updates / wall, "us_per_update": 1e6 * wall / updates,
+    return {"algo": algo, "batch": batch, "updates_per_s": 1 / wall, "us_per_update": 1e6 * wall,
             "kernels_per_update": kernels, "conditionals_per_update": conds, "compile_s": compile_s}
 
 

@@ -76,9 +76,10 @@ def run_dir(out: str, method: str, seed: int) -> str:
 
 
 def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: int, overrides: dict,
-              time_limit_s: float | None) -> list[str]:
+              time_limit_s: float | None, devices: int = 1) -> list[str]:
     """Trains the unfinished groups (one program per algorithm: its methods x seeds vmapped, experiments/sweep.py's
-    train_batched) until the time limit; returns the names of the runs still unfinished."""
+    train_batched; spread over `devices` where their number divides the group) until the time limit; returns the
+    names of the runs still unfinished."""
     from experiments.sweep import train_batched
 
     t0 = time.perf_counter()
@@ -95,7 +96,11 @@ def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: 
         cfgs = [method_config(task, m, s, steps, overrides) for m, s in members]
         print(f"== {task} {algo}: {len(cfgs)} runs in one program ({', '.join(names)}), {steps} env steps each",
               flush=True)
-        if not train_batched(cfgs, names, os.path.join(out, algo), progress=False, time_limit_s=left)["finished"]:
+        spread = devices if len(cfgs) % devices == 0 else 1
+        if spread != devices:
+            print(f"   {len(cfgs)} runs do not spread over {devices} devices: on one", flush=True)
+        if not train_batched(cfgs, names, os.path.join(out, algo), progress=False, time_limit_s=left,
+                             devices=spread)["finished"]:
             unfinished += names
     return unfinished
 
@@ -163,6 +168,7 @@ def main(task: str, argv=None) -> int:
                    help="stop (checkpointed) once this wall-clock is spent; a later call resumes")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides for all runs")
     p.add_argument("--results", default=RESULTS, help="where reproduction.json and REPRODUCTION.md go")
+    p.add_argument("--devices", type=int, default=1, help="spread each group's runs over this many local devices")
     p.add_argument("--summarize-only", action="store_true")
     args = p.parse_args(argv)
     from hidio_jax.train import parse_sets
@@ -174,6 +180,8 @@ def main(task: str, argv=None) -> int:
             raise ValueError(f"unknown method(s) {bad}; valid: {list(METHODS)}")
         if args.seeds < 1:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+        if args.devices < 1:
+            raise ValueError(f"--devices must be >= 1, got {args.devices}")
         steps, seeds = int(args.steps), list(range(args.seeds))
         overrides = parse_sets(args.set, "--set")
         for m in methods:  # every config is checked before anything trains
@@ -184,7 +192,7 @@ def main(task: str, argv=None) -> int:
 
     try:
         unfinished = [] if args.summarize_only else train_all(task, methods, seeds, args.out, steps, overrides,
-                                                              args.time_limit)
+                                                              args.time_limit, args.devices)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

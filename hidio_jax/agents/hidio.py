@@ -299,12 +299,17 @@ class HIDIOAgent:
         sub = feats.SubTrajectory(sub_states, sub_actions, k)
         return inp, nxt, discount, sub, option
 
+    def sample(self, replay: HIDIOReplay, key: jax.Array, hypers: OptionHypers):
+        """The replay gathers of one update: windows of W rows of the step buffer, their end drawn as if they were
+        K long (a window needs only its option's k + 1), and a batch of option transitions."""
+        k_w, k_s = jax.random.split(key)
+        window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.max_option_length, hypers.option_length)
+        return window, rb.sample_env_ring(replay.options, k_s, self.batch_size)
+
     def update(self, state: HIDIOState, replay: HIDIOReplay, key: jax.Array):
-        k_w, k_s, k_next, k_wu, k_su = jax.random.split(key, 5)
+        k_sample, k_next, k_wu, k_su = jax.random.split(key, 4)
         hypers = state.hypers
-        # Windows of W rows, their end drawn as if they were K long (a window needs only its option's k + 1).
-        window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.max_option_length,
-                                   hypers.option_length)
+        window, sb = self.sample(replay, k_sample, hypers)
         next_obs = window["next_obs"][:, -1]
         next_option, _ = self.scheduler.sample(state.scheduler.actor_params, next_obs, k_next)
         inp, nxt, discount, sub, option = self.worker_batch(window, next_option, hypers)
@@ -325,7 +330,6 @@ class HIDIOAgent:
         worker, wm = self.worker.update(
             state.worker, Batch(inp, window["action"][:, -1], reward, discount, nxt), k_wu)
 
-        sb = rb.sample_env_ring(replay.options, k_s, self.batch_size)
         sched_batch = Batch(sb["obs"], sb["option"], sb["reward"], sb["discount"], sb["next_obs"])
 
         def sched_update(s):

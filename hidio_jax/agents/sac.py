@@ -65,9 +65,13 @@ class SACAgent:
     def can_train(self, replay: rb.Replay):
         return replay.size >= 1
 
+    def sample(self, replay: rb.Replay, key: jax.Array):
+        """The replay gathers of one update (experiments/bench/loop.py times them alone)."""
+        return rb.sample(replay, key, self.batch_size)
+
     def update(self, state: SACState, replay: rb.Replay, key: jax.Array):
         k_batch, k_upd = jax.random.split(key)
-        s = rb.sample(replay, k_batch, self.batch_size)
+        s = self.sample(replay, k_batch)
         batch = Batch(s["obs"], s["action"], s["reward"], self.gamma * (1.0 - s["termination"]), s["next_obs"])
         return self.learner.update(state, batch, k_upd)
 

@@ -1,0 +1,272 @@
+"""The whole training loop on one device (issue #7 (a), (c)-(e)): env steps/s of our SAC and HIDIO loops at several
+replay ratios, where the time of a step goes, brax's SAC trainer at the same settings, and the raw env ceiling.
+
+    python -m experiments.bench.loop [--task pusher] [--num-envs 2048] [--batch 2048] [--ratios 1,8,64]
+                                     [--algos sac,hidio] [--brax] [--mesh] [--replay 524288] [--seconds 6]
+                                     [--set KEY=VALUE ...]
+
+For each replay ratio r (sampled transitions per collected one) the loop takes one env step of all envs and then
+u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R env steps, u updates). Per algo:
+
+- full: the training step as `make train` runs it, env steps/s over whole jitted chunks after the first; its
+  compile seconds and XLA's memory figures for the program (arguments, temporaries) against the replay's bytes.
+- the split, from variants that leave parts out, each timed alone on the same state:
+  collect = the step with no updates (acting, physics, autoreset, the replay insert);
+  insert = the ring write alone; sample = the replay gathers of u updates alone; learner = u updates alone
+  (gathers included). physics = collect - insert, updates = learner - sample, overhead = full - collect - learner.
+- `--mesh`: the same step through the multi-device code path on a 1-device mesh (issue #9: no slowdown).
+- raw: random actions through the batch env, jit(scan(step)) (experiments/bench/envs.py), the ceiling.
+- `--brax`: brax's SAC trainer on the same env, envs, batch, updates per env step, nets and replay, run past the
+  point where its replay is full (its insert then rolls the whole buffer every step); its own 'training/sps' of
+  the last epoch, a shim for the removed jax.device_put_replicated installed in the benchmark only.
+
+Results merge into experiments/results/loop_{cpu,gpu}.json (one entry per task, envs, batch, algo and ratio, so
+that several commands build one table) and the headline figures go to perf_{cpu,gpu}.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import fractions
+import json
+import os
+import sys
+import time
+
+import jax
+
+import envs_mjx
+from experiments.bench.common import RESULTS, device_name, on_gpu, stamp, write_json
+from experiments.bench.envs import measure as raw_env
+from experiments.bench.learner import time_scanned
+from experiments.bench.sac_vs_brax import brax_sac
+from hidio_jax import config as config_lib
+from hidio_jax import parallel
+from hidio_jax.experiment import build
+from hidio_jax.loop import Trainer
+from hidio_jax.replay import nbytes
+from hidio_jax.train import parse_sets
+
+NETS = {"sac.hidden": (256, 256), "sac.learning_rate": 1e-4, "sac.gamma": 0.99, "sac.tau": 0.005,
+        "sac.target_update_period": 1}  # brax's SAC defaults, so that both sides train the same networks
+
+
+def updates_and_rollout(ratio: float, num_envs: int, batch: int) -> tuple[int, int]:
+    f = fractions.Fraction(ratio).limit_denominator(1 << 16) * num_envs / batch
+    return f.numerator, f.denominator
+
+
+def loop_config(task, algo, num_envs, batch, ratio, replay, iterations, overrides):
+    updates, rollout = updates_and_rollout(ratio, num_envs, batch)
+    cfg = config_lib.experiment_config(task, algo, {
+        **NETS, "loop.num_envs": num_envs, "loop.rollout_length": rollout, "loop.updates_per_iteration": updates,
+        "sac.batch_size": batch, "loop.replay_size": replay, "loop.warmup_steps": 2 * num_envs * rollout,
+        "loop.iterations_per_call": iterations, "loop.eval_episodes": 1, **overrides})
+    return cfg
+
+
+def with_mesh(exp):
+    """The experiment's trainer through the sharded path (shard_map, pmean, per-device keys) on one device."""
+    t = exp.trainer
+    agent = exp.agent.with_devices(parallel.AXIS, 1)
+    return Trainer(t.env, agent, t.rollout_length, t.updates_per_iteration, t.replay_rows, t.warmup_steps,
+                   t.scan_iterations, parallel.make_mesh(1))
+
+
+def time_chunks(chunk, state, seconds: float):
+    """Env steps/s and seconds per iteration over whole jitted chunks, as many as fill `seconds` (at least 2)."""
+    start, n = int(state.env_steps), 0
+    t0 = time.perf_counter()
+    while n < 2 or time.perf_counter() - t0 < seconds:
+        state, m = chunk(state)
+        jax.block_until_ready(state.env_steps)
+        n += 1
+    wall = time.perf_counter() - t0
+    assert float(m["trained"][-1]) == 1.0, "the timed chunks must be training"
+    iterations = n * m["trained"].shape[0]
+    return (int(state.env_steps) - start) / wall, wall / iterations, state
+
+
+def compile_chunk(trainer, state):
+    """The training step compiled ahead (jit's own cache is not shared with lower().compile(), so the timed
+    runs call this executable): it, its compile seconds and XLA's memory figures for it."""
+    if trainer.mesh is not None:
+        return trainer.chunk, {}
+    t0 = time.perf_counter()
+    compiled = trainer.chunk.lower(state).compile()
+    out = {"compile_s": time.perf_counter() - t0}
+    mem = compiled.memory_analysis()
+    if mem is not None:
+        out.update({"argument_bytes": int(mem.argument_size_in_bytes), "temp_bytes": int(mem.temp_size_in_bytes),
+                    "output_bytes": int(mem.output_size_in_bytes)})
+    return compiled, out
+
+
+def warm_and_time(trainer, seconds: float):
+    """A fresh run of `trainer`: compiled, one chunk (warm-up and first updates), then timed chunks."""
+    state = trainer.init(jax.random.PRNGKey(0))
+    chunk, info = compile_chunk(trainer, state)
+    t0 = time.perf_counter()
+    state, _ = chunk(state)
+    jax.block_until_ready(state.env_steps)
+    info["first_chunk_s"] = time.perf_counter() - t0
+    sps, step_s, state = time_chunks(chunk, state, seconds)
+    return {**info, "env_steps_per_s": sps, "step_s": step_s}, state
+
+
+def split(exp, state, updates: int, rollout: int) -> dict:
+    """Seconds per iteration of the parts, each scanned alone on the loop's own state (compile excluded)."""
+    agent, reps = exp.agent, 16
+    records = exp.trainer._cache["record"]
+    chunk = jax.tree_util.tree_map(lambda x: jax.numpy.zeros((rollout, *x.shape), x.dtype), records)
+
+    def inserts(replay, chunk):
+        return jax.lax.scan(lambda r, _: (agent.insert(r, chunk), None), replay, None, length=reps)[0]
+
+    def samples(replay, key):
+        extra = (state.agent.hypers,) if hasattr(state.agent, "hypers") else ()
+        return jax.lax.scan(lambda c, k: (c, agent.sample(replay, k, *extra)), 0,
+                            jax.random.split(key, reps * updates))[1]
+
+    def learner(agent_state, replay, key):
+        return jax.lax.scan(lambda s, k: agent.update(s, replay, k), agent_state,
+                            jax.random.split(key, reps * updates))
+
+    key = jax.random.PRNGKey(7)
+    out = {"insert_s": time_scanned(inserts, (state.replay, chunk), reps)[0]}
+    if updates:
+        out["sample_s"] = time_scanned(samples, (state.replay, key), reps)[0]
+        out["learner_s"] = time_scanned(learner, (state.agent, state.replay, key), reps)[0]
+    return out
+
+
+def bench_algo(task, algo, args, overrides) -> list[dict]:
+    rows, collect = [], None
+    for ratio in args.ratios:
+        updates, rollout = updates_and_rollout(ratio, args.num_envs, args.batch)
+        cfg = loop_config(task, algo, args.num_envs, args.batch, ratio, args.replay, args.iterations, overrides)
+        exp = build(cfg)
+        row = {"task": task, "algo": algo, "num_envs": args.num_envs, "batch": args.batch,
+               "replay_ratio": cfg.replay_ratio, "updates_per_iteration": updates, "rollout_length": rollout,
+               "replay_size": cfg.loop.replay_size, "iterations_per_chunk": exp.trainer.scan_iterations}
+        timed, state = warm_and_time(exp.trainer, args.seconds)
+        row.update(timed, replay_bytes=nbytes(state.replay))
+        if not args.no_split:
+            if collect is None or collect[0] != rollout:  # the step without updates: a program per rollout length
+                cexp = build(dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, updates_per_iteration=0)))
+                collect = (rollout, warm_and_time(cexp.trainer, args.seconds / 2)[0]["step_s"])
+            parts = split(exp, state, updates, rollout)
+            learner = parts.get("learner_s", 0.0)
+            step_s = row["step_s"]
+            row["split_s"] = {"physics": collect[1] - parts["insert_s"], "insert": parts["insert_s"],
+                              "sample": parts.get("sample_s", 0.0), "updates": learner - parts.get("sample_s", 0.0),
+                              "overhead": step_s - collect[1] - learner}
+            row["replay_share"] = (parts["insert_s"] + parts.get("sample_s", 0.0)) / step_s
+        if args.mesh is not None and abs(args.mesh - cfg.replay_ratio) < 1e-9:
+            row["mesh1_env_steps_per_s"] = warm_and_time(with_mesh(exp), args.seconds)[0]["env_steps_per_s"]
+            row["mesh1_over_plain"] = row["mesh1_env_steps_per_s"] / row["env_steps_per_s"]
+        print(_row_line(row), flush=True)
+        rows.append(row)
+        del state
+    return rows
+
+
+def _row_line(r) -> str:
+    parts = "  ".join(f"{k} {100 * v / r['step_s']:4.1f}%" for k, v in r.get("split_s", {}).items())
+    extra = f"  1-device mesh {r['mesh1_over_plain']:.3f}x" if "mesh1_over_plain" in r else ""
+    return (f"{r['algo']:6s} ratio {r['replay_ratio']:5.1f}: {r['env_steps_per_s']:10,.0f} env steps/s  "
+            f"compile {r.get('compile_s', float('nan')):5.1f} s  {parts}{extra}")
+
+
+def _merge(name: str, key: str, value, card: str) -> dict:
+    path = os.path.join(os.environ.get("OUT") or RESULTS, name)
+    old = {}
+    if os.path.exists(path):
+        with open(path) as f:
+            old = json.load(f)
+        if old.get("card") != card:
+            old = {}
+    old.update({"card": card, **stamp()})
+    old.setdefault("rows", {})[key] = value
+    return old
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="pusher")
+    p.add_argument("--num-envs", type=int, default=2048)
+    p.add_argument("--batch", type=int, default=2048)
+    p.add_argument("--ratios", default="1,8,64")
+    p.add_argument("--algos", default="sac,hidio")
+    p.add_argument("--replay", type=int, default=1 << 19, help="transitions held in total")
+    p.add_argument("--brax", action="store_true", help="also brax's SAC trainer at each ratio")
+    p.add_argument("--mesh", type=float, default=None, metavar="RATIO",
+                   help="also the 1-device mesh path at this ratio (issue #9)")
+    p.add_argument("--raw", action="store_true", help="also the raw env throughput at --num-envs")
+    p.add_argument("--no-split", action="store_true", help="only the full step (and --mesh): no time split")
+    p.add_argument("--seconds", type=float, default=4.0, help="time whole chunks for at least this long")
+    p.add_argument("--iterations", type=int, default=32, help="iterations scanned per jitted chunk")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
+    args = p.parse_args(argv)
+    args.ratios = [float(r) for r in args.ratios.split(",")]
+    task = envs_mjx.canonical_name(args.task)
+    overrides = parse_sets(args.set, "--set")
+    card = device_name()
+    tag = "gpu" if on_gpu() else "cpu"
+    command = " ".join(["python -m experiments.bench.loop", *(sys.argv[1:] if argv is None else argv)])
+    base = f"{task}/{args.num_envs}envs/batch{args.batch}"
+    table = []
+
+    def record(kind: str, ratio, value: dict):
+        value = {**value, "command": command, "overrides": {k: str(v) for k, v in overrides.items()}}
+        write_json(f"loop_{tag}.json", _merge(f"loop_{tag}.json", f"{base}/{kind}/ratio{ratio:g}", value, card))
+
+    if args.raw:
+        r = raw_env(task, args.num_envs, 200)
+        record("raw", 0, r)
+        table.append(("raw env", "", r["env_steps_per_s"]))
+        print(f"raw env {args.num_envs} envs: {r['env_steps_per_s']:,.0f} env steps/s", flush=True)
+    results = {}
+    for algo in args.algos.split(","):
+        for r in bench_algo(task, algo, args, overrides):
+            record(algo, r["replay_ratio"], r)
+            results[(algo, r["replay_ratio"])] = r
+            table.append((algo, r["replay_ratio"], r["env_steps_per_s"]))
+    if args.brax:
+        env = envs_mjx.make(task)
+        for ratio in args.ratios:
+            updates, rollout = updates_and_rollout(ratio, args.num_envs, args.batch)
+            if rollout != 1:
+                print(f"brax at ratio {ratio:g}: needs {updates}/{rollout} updates per env step, not an integer: "
+                      f"skipped", flush=True)
+                continue
+            steps = 2 * args.replay + 8 * args.num_envs * 8  # well past a full replay, for the last epoch
+            b = brax_sac(task, args.num_envs, args.batch, updates, args.replay, 2 * args.num_envs, steps)
+            b.update({"replay_ratio": ratio, "num_timesteps": steps, "episode_length": env.episode_length})
+            record("brax_sac", ratio, b)
+            results[("brax_sac", ratio)] = b
+            table.append(("brax_sac", ratio, b["env_steps_per_s"]))
+            print(f"brax_sac ratio {ratio:5.1f}: {b['env_steps_per_s']:10,.0f} env steps/s "
+                  f"(epochs {', '.join(f'{x:,.0f}' for x in b['sps_per_epoch'])})", flush=True)
+    headline = {"card": card, **stamp(), "task": task, "batch": args.batch, "num_envs": args.num_envs,
+                "command": command, "by_ratio": {}}
+    for ratio in args.ratios:
+        h = {"replay_ratio": ratio}
+        for algo in ("hidio", "sac", "brax_sac"):
+            if (algo, ratio) in results:
+                h[f"{algo}_env_steps_per_s"] = results[(algo, ratio)]["env_steps_per_s"]
+        if "brax_sac_env_steps_per_s" in h:
+            for algo in ("hidio", "sac"):
+                if f"{algo}_env_steps_per_s" in h:
+                    h[f"{algo}_over_brax"] = h[f"{algo}_env_steps_per_s"] / h["brax_sac_env_steps_per_s"]
+        headline["by_ratio"][f"{ratio:g}"] = h
+    write_json(f"perf_{tag}_{task}_{args.num_envs}.json", headline)
+    print(f"\n{task} on {card}: {args.num_envs} envs, batch {args.batch}, replay {args.replay}")
+    print(f"{'loop':10s} {'ratio':>6s} {'env steps/s':>12s}")
+    for name, ratio, sps in table:
+        print(f"{name:10s} {ratio!s:>6s} {sps:12,.0f}")
+
+
+if __name__ == "__main__":
+    main()
