@@ -80,6 +80,11 @@ class RunLog:
         if "eval_success_rate" in record:
             self.evals.append(record)
 
+    def curve_points(self) -> list[dict]:
+        """The eval records by env steps; a resume re-logs the steps after its checkpoint, and the later record
+        of a step is the one that counts."""
+        return sorted({e["env_steps"]: e for e in self.evals}.values(), key=lambda e: e["env_steps"])
+
     def plot(self, title: str) -> str | None:
         if not self.evals or not self.primary:
             return None
@@ -88,8 +93,7 @@ class RunLog:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        # A resume re-logs the steps after its checkpoint: the later record of a step is the one that counts.
-        evals = sorted({e["env_steps"]: e for e in self.evals}.values(), key=lambda e: e["env_steps"])
+        evals = self.curve_points()
         steps = [e["env_steps"] for e in evals]
         fig, ax = plt.subplots(1, 2, figsize=(10, 3.5))
         ax[0].plot(steps, [e["eval_success_rate"] for e in evals], marker="o")

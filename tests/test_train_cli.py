@@ -84,3 +84,30 @@ def test_run_log_writes_jsonl_tensorboard_and_the_curve(tmp_path):
     lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
     assert [json.loads(line)["env_steps"] for line in lines] == [100, 200, 300]
     assert os.path.getsize(tmp_path / "curve.png") > 1000 and os.listdir(tmp_path / "tb")
+
+
+def test_a_resumed_run_log_keeps_the_earlier_evals_and_the_last_record_of_a_step(tmp_path):
+    from hidio_jax.run_log import RunLog
+
+    first = RunLog(str(tmp_path), tensorboard=False)
+    for step, success in ((100, 0.1), (200, 0.2)):
+        first.write({"env_steps": step, "eval_success_rate": success, "eval_return_mean": 1.0})
+    first.close()
+    # A resume from the checkpoint at 100 logs 200 again: its second record is the one that counts.
+    again = RunLog(str(tmp_path), tensorboard=False)
+    assert [e["env_steps"] for e in again.evals] == [100, 200]
+    again.write({"env_steps": 200, "eval_success_rate": 0.5, "eval_return_mean": 2.0})
+    assert again.plot("x") == str(tmp_path / "curve.png")
+    again.close()
+    assert [(e["env_steps"], e["eval_success_rate"]) for e in again.curve_points()] == [(100, 0.1), (200, 0.5)]
+
+
+def test_a_short_run_takes_no_more_chunk_than_it_needs():
+    """The chunk length comes from log_every unless the run is shorter: STEPS=4000 with 20 envs x 25 steps per
+    iteration runs 8 iterations, not the 100 of log_every=50000 (which overshot to 50000 steps)."""
+    cfg = config_lib.experiment_config("pusher", "sac", {"loop.total_steps": 4000})
+    assert cfg.loop.scan_iterations == 8
+    assert config_lib.experiment_config("pusher", "sac").loop.scan_iterations == 50_000 // 500
+    assert config_lib.experiment_config("pusher", "sac", {"loop.total_steps": 4001}).loop.scan_iterations == 9
+    assert config_lib.experiment_config("pusher", "sac", {"loop.total_steps": 4000, "loop.iterations_per_call": 3}
+                                        ).loop.scan_iterations == 3
