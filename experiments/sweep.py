@@ -144,7 +144,8 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
                     record.update({f"eval_{k}": v for k, v in ev.items()})
                 log.write(record)
             if saver and (new_steps >= next_save or done or out_of_time):
-                saver.save(new_steps, state, cfgs[0], runs.agent.policy_params(state.agent), with_replay,
+                stop = out_of_time and not done and loop.checkpoint_replay_on_stop
+                saver.save(new_steps, state, cfgs[0], runs.agent.policy_params(state.agent), with_replay or stop,
                            extra_meta={"runs": identities})
                 next_save = (new_steps // loop.checkpoint_every + 1) * loop.checkpoint_every
             if bar is not None:

@@ -123,7 +123,7 @@ def read_meta(path: str) -> dict:
 # Fields that do not change what a run computes (how far it goes, how often Python logs, evaluates or saves):
 # a run resumed with other values of these is the same run.
 RUN_LENGTH_FIELDS = {"total_steps", "log_every", "iterations_per_call", "eval_every", "eval_episodes",
-                     "checkpoint_every", "checkpoint_keep", "checkpoint_replay_max_mb"}
+                     "checkpoint_every", "checkpoint_keep", "checkpoint_replay_max_mb", "checkpoint_replay_on_stop"}
 
 
 def identity(cfg_dict: dict) -> dict:

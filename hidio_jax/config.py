@@ -73,6 +73,9 @@ class LoopConfig:
     checkpoint_every: int = 500_000  # env steps between checkpoints (and one at the end); 0: none
     checkpoint_keep: int = 3
     checkpoint_replay_max_mb: int = 2048  # the replay goes into checkpoints when it is at most this size
+    # The checkpoint a time limit stops the run at holds the replay whatever its size: a stop is a planned resume,
+    # and a resume from an empty replay is not the run it continues.
+    checkpoint_replay_on_stop: bool = True
     seed: int = 0
     # Data parallel over this many devices (hidio_jax/parallel.py): each holds num_envs / devices envs, their
     # replay columns and samples batch_size / devices; gradients are averaged. 1: one device, no mesh.

@@ -104,7 +104,9 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     with_replay = replay_mb <= cfg.loop.checkpoint_replay_max_mb
     print(f"replay buffer: {replay_mb:.1f} MiB on {jax.devices()[0].platform}; "
           f"{'saved in' if with_replay else 'left out of'} checkpoints "
-          f"(loop.checkpoint_replay_max_mb={cfg.loop.checkpoint_replay_max_mb})", flush=True)
+          f"(loop.checkpoint_replay_max_mb={cfg.loop.checkpoint_replay_max_mb})"
+          f"{'' if with_replay or not cfg.loop.checkpoint_replay_on_stop else ', but for a time-limit stop'}",
+          flush=True)
     if resume:
         state, meta = ckpt.restore(run_dir, state, cfg)
         print(f"resumed from {meta['dir']}/{meta['step']} ({int(state.env_steps)} env steps"
@@ -146,7 +148,8 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
             if "eval_success_rate" in record:  # after the write, so that the curve holds this evaluation
                 log.plot(f"{cfg.algo} on {cfg.env}")
             if saver and (new_steps >= next_save or done or out_of_time):
-                saver.save(new_steps, state, cfg, exp.agent.policy_params(state.agent), with_replay)
+                stop = out_of_time and not done and cfg.loop.checkpoint_replay_on_stop
+                saver.save(new_steps, state, cfg, exp.agent.policy_params(state.agent), with_replay or stop)
                 next_save = (new_steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every
             if bar is not None:
                 bar.update(new_steps - steps)

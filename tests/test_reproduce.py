@@ -16,7 +16,8 @@ from hidio_jax.eval_checkpoint import evaluate_checkpoint, load_policy
 SMALL = ["--set", "loop.num_envs=4", "--set", "loop.rollout_length=10", "--set", "loop.updates_per_iteration=2",
          "--set", "sac.batch_size=32", "--set", "sac.hidden=32,32", "--set", "loop.warmup_steps=40",
          "--set", "loop.replay_size=2000", "--set", "loop.iterations_per_call=10", "--set", "loop.eval_every=800",
-         "--set", "loop.eval_episodes=2", "--set", "loop.checkpoint_every=400"]
+         "--set", "loop.eval_episodes=2", "--set", "loop.checkpoint_every=400",
+         "--set", "loop.checkpoint_replay_max_mb=0"]
 
 
 def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
@@ -27,9 +28,14 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     runs = [driver.run_dir(out, "sac", s) for s in (0, 1)]
     assert [driver.progress(r)[0] for r in runs] == [400, 400]
     assert not os.path.exists(os.path.join(res, "reproduction.json"))  # nothing finished, nothing claimed
+    # Replays are kept out of checkpoints here (max 0 MiB), but for the time limit's stop: the resume goes on
+    # from the replay it stopped with.
+    assert read_meta(os.path.join(out, "sac"))["with_replay"]
 
     assert driver.main("reacher", args) == 0
-    assert "resumed 2 runs from" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "resumed 2 runs from" in printed and "replay was not saved" not in printed
+    assert not read_meta(os.path.join(out, "sac"))["with_replay"]  # the end's checkpoint: no stop, no replay
     rows = [driver.read_metrics(r) for r in runs]
     for r, metrics in zip(runs, rows, strict=True):
         steps, wall = driver.progress(r)
