@@ -40,6 +40,10 @@ class SACConfig:
     # The same update computed in one pass per network (True) or in three (False); see sac.SAC._fused_grads.
     # Off until a GPU shows it faster: on 2 CPU cores it is 1.5x slower (it does more arithmetic, fewer kernels).
     fused_update: bool = False
+    # Adam over one vector of all a network's params (optax.flatten) rather than leaf by leaf: the same arithmetic
+    # in fewer, larger kernels (scanned update on 2 CPU cores: SAC 315 -> 286 instructions, HIDIO 801 -> 688, but
+    # 5-8% slower there). Off until a GPU measures it.
+    flat_optimizer: bool = False
 
     def validate(self) -> None:
         _positive(self, "learning_rate", "batch_size", "target_update_period", "target_entropy_delta")

@@ -105,6 +105,7 @@ class SAC:
     critic_hidden: tuple[int, ...] | None = None
     make_torso: Any = None
     fused: bool = False  # one pass per network for all three losses (`_fused_grads`); False: three passes
+    flat_optimizer: bool = False  # Adam on the params flattened into one vector (optax.flatten)
     axis_name: str | None = None  # data parallel: gradients are averaged over this mesh axis (hidio_jax/parallel.py)
 
     @classmethod
@@ -113,7 +114,7 @@ class SAC:
                    target_update_period=cfg.target_update_period,
                    target_entropy=target_entropy(action_dim, cfg.target_entropy_delta), fixed_alpha=cfg.fixed_alpha,
                    init_log_alpha=cfg.init_log_alpha, log_std_min=cfg.log_std_min, log_std_max=cfg.log_std_max,
-                   fused=cfg.fused_update, **kw)
+                   fused=cfg.fused_update, flat_optimizer=cfg.flat_optimizer, **kw)
 
     @property
     def actor(self) -> nn.Module:
@@ -125,7 +126,8 @@ class SAC:
 
     @property
     def optimizer(self) -> optax.GradientTransformation:
-        return optax.adam(self.learning_rate)
+        adam = optax.adam(self.learning_rate)
+        return optax.flatten(adam) if self.flat_optimizer else adam
 
     def init(self, key: jax.Array, obs_example, action_example: jax.Array) -> SACState:
         ka, kc = jax.random.split(key)

@@ -2,9 +2,10 @@
 # bare learner under each XLA flag set, each in its own process (XLA reads its flags once), while time is left.
 #   source scripts/device_prelude.sh && bash scripts/gpu_flags.sh [loop bench flags]
 # BUDGET_S: seconds the whole command may take (default 560); LOOP_S: the loop bench's share (default half);
-# FLAG_SETS (default "prelude graphs xla_default"); ENVS=0 skips the env step, FUSED=0 the fused update's learner.
+# FLAG_SETS (default "prelude graphs xla_default"); ENVS=0 skips the env step; VARIANTS (default "fused flat"):
+# the learner with sac.fused_update / sac.flat_optimizer on, under the prelude's flags.
 # Everything lands in $OUT/perf.tgz. A short one (machines here are often taken back mid-call, and a call taken
-# back returns nothing): BUDGET_S=220 LOOP_S=130 FLAG_SETS="prelude graphs" ENVS=0 FUSED=0 ... --ratios 8 --mesh 8
+# back returns nothing): BUDGET_S=220 LOOP_S=130 FLAG_SETS="prelude graphs" ENVS=0 VARIANTS= ... --ratios 8 --mesh 8
 set -o pipefail
 : "${OUT:?set OUT}" "${BUDGET_S:=560}" "${TASK:=pusher}" "${PY:=python3}"
 : "${LOOP_S:=$((BUDGET_S / 2))}"
@@ -24,7 +25,7 @@ for name in ${FLAG_SETS:-prelude graphs xla_default}; do
   [ "${ENVS:-1}" = 1 ] && runs+=("$name envs")
   runs+=("$name learner")
 done
-[ "${FUSED:-1}" = 1 ] && runs+=("prelude fused")
+for v in ${VARIANTS-fused flat}; do runs+=("prelude $v"); done
 for r in "${runs[@]}"; do
   set -- $r
   t=$(left); [ "$t" -gt 30 ] || { echo "== no time left for: $r"; continue; }
@@ -35,8 +36,9 @@ for r in "${runs[@]}"; do
             --batches 2048 2>&1 | grep -E "batch +2048:" ;;
     learner) XLA_FLAGS="${SETS[$1]}" OUT="$OUT/res/flags_$1" timeout "$t" $PY -m experiments.bench.learner \
                --task "$TASK" --batches 2048 2>&1 | grep -E "batch +2048:" ;;
-    fused) OUT="$OUT/res/fused" timeout "$t" $PY -m experiments.bench.learner --task "$TASK" --batches 2048 \
-             --set sac.fused_update=true 2>&1 | grep -E "batch +2048:" ;;
+    fused|flat) key=$([ "$2" = fused ] && echo sac.fused_update || echo sac.flat_optimizer)
+      OUT="$OUT/res/$2" timeout "$t" $PY -m experiments.bench.learner --task "$TASK" --batches 2048 \
+        --set "$key=true" 2>&1 | grep -E "batch +2048:" ;;
   esac
 done
 tar czf "$OUT/perf.tgz" -C "$OUT" res

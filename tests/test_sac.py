@@ -128,3 +128,20 @@ def test_fused_update_equals_three_passes(torso):
         out[fused] = (s, m)
     chex.assert_trees_all_close(out[True], out[False], rtol=1e-4, atol=1e-5)
     assert float(out[True][1]["critic_loss"]) > 0
+
+
+def test_flat_optimizer_is_the_same_adam():
+    """sac.flat_optimizer (Adam over the params flattened into one vector) takes the steps of leaf-by-leaf Adam."""
+    learner = _learner(period=1)
+    state = learner.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
+    flat = dataclasses.replace(learner, flat_optimizer=True)
+    out = {}
+    for name, lr in (("leaves", learner), ("flat", flat)):
+        s = lr.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
+        upd = jax.jit(lr.update)
+        for i in range(3):
+            s, _ = upd(s, _batch(jax.random.PRNGKey(1 + i)), jax.random.PRNGKey(10 + i))
+        out[name] = (s.actor_params, s.critic_params, s.log_alpha)
+    chex.assert_trees_all_close(out["flat"], out["leaves"], rtol=1e-5, atol=1e-6)
+    moved = jax.tree_util.tree_leaves(out["flat"][1])[0] - jax.tree_util.tree_leaves(state.critic_params)[0]
+    assert float(jnp.max(jnp.abs(moved))) > 1e-4
