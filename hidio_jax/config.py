@@ -84,6 +84,11 @@ class LoopConfig:
     # Data parallel over this many devices (hidio_jax/parallel.py): each holds num_envs / devices envs, their
     # replay columns and samples batch_size / devices; gradients are averaged. 1: one device, no mesh.
     devices: int = 1
+    # The replay gathers of an iteration's updates drawn at once before they run (hidio_jax/loop.py.run_updates),
+    # the same samples from the same keys, in one gather per leaf instead of one per update. It holds the
+    # iteration's batches in memory (Pusher, paper config: HIDIO 175 MiB, SAC 38 MiB per run). On 2 CPU cores
+    # the scanned update loses 17-22% of its instructions and runs as fast or faster; GPU not yet measured.
+    presample: bool = True
 
     def validate(self) -> None:
         _positive(self, "num_envs", "rollout_length", "replay_size", "total_steps", "action_repeat", "log_every",

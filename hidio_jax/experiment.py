@@ -43,7 +43,7 @@ def build(cfg: ExperimentConfig) -> Experiment:
         mesh = parallel.make_mesh(loop.devices)
         trained = agent.with_devices(parallel.AXIS, loop.devices)
     trainer = Trainer(benv, trained, loop.rollout_length, loop.updates_per_iteration, loop.replay_rows,
-                      loop.warmup_steps, loop.scan_iterations, mesh)
+                      loop.warmup_steps, loop.scan_iterations, mesh, loop.presample)
     # Evaluation acts with the params alone, on one device: the agent without the mesh axis.
     evaluate = make_evaluator(env, agent, loop.eval_episodes, loop.action_repeat)
     return Experiment(cfg, env, agent, trainer, evaluate)

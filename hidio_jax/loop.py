@@ -9,8 +9,9 @@ device; Python only logs, evaluates and checkpoints between chunks.
 An agent provides: init(key), init_carry(num_envs) (its per-env acting state), act(state, carry, obs, key,
 random, deterministic) -> (action, carry), observe(state, carry, obs, action, next_env_state) -> (carry, record),
 step_stats(record) -> dict of per-step counts to sum, init_replay(record_example, rows), insert(replay, records),
-can_train(replay), update(state, replay, key) -> (state, metrics). The env axis is explicit everywhere and
-no global state is read, so a multi-device version only has to shard that axis.
+can_train(replay), sample(state, replay, key) -> one update's gathers, learn(state, sample, key) -> (state,
+metrics), and update(state, replay, key): learn on a sample, their keys split from key. The env axis is explicit
+everywhere and no global state is read, so a multi-device version only has to shard that axis.
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ class Trainer:
     # Several devices: a Mesh over which the envs and the replay's env axis are sharded (hidio_jax/parallel.py);
     # the agent must then average its gradients over parallel.AXIS and sample batch_size / devices itself.
     mesh: Any = None
+    # Draw the replay gathers of an iteration's updates in one go before they run (brax does), rather than each
+    # in its update: the same samples (the same keys), gathered by fewer, larger kernels, held in memory at once.
+    presample: bool = True
     chunk: Any = dataclasses.field(init=False, repr=False, compare=False)  # jit(scan(iteration)), state donated
     reset: Any = dataclasses.field(init=False, repr=False, compare=False)  # jit(env.reset)
     _cache: dict = dataclasses.field(init=False, repr=False, compare=False)  # record shapes, the sharded chunk
@@ -120,10 +124,7 @@ class Trainer:
         train = (env_steps >= self.warmup_steps) & self.agent.can_train(replay)
 
         def updates(agent_state):
-            def one(s, k):
-                return self.agent.update(s, replay, k)
-
-            s, m = jax.lax.scan(one, agent_state, jax.random.split(k_upd, self.updates_per_iteration))
+            s, m = run_updates(self.agent, agent_state, replay, k_upd, self.updates_per_iteration, self.presample)
             return s, parallel.pmean(jax.tree_util.tree_map(jnp.mean, m), self.axis)
 
         if self.updates_per_iteration > 0:
@@ -153,6 +154,17 @@ class Trainer:
         object.__setattr__(self, "chunk", chunk)
         object.__setattr__(self, "reset", jax.jit(self.env.reset))
         object.__setattr__(self, "_cache", {})
+
+
+def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: bool = False):
+    """n scanned `agent.update`s on one replay -> (state, metrics stacked [n]). presample: every update's gathers
+    drawn at once first (one vmapped gather per leaf), with the keys agent.update would split for them."""
+    keys = jax.random.split(key, n)
+    if not presample:
+        return jax.lax.scan(lambda s, k: agent.update(s, replay, k), agent_state, keys)
+    k_sample, k_learn = jnp.moveaxis(jax.vmap(jax.random.split)(keys), 1, 0)
+    samples = jax.vmap(lambda k: agent.sample(agent_state, replay, k))(k_sample)
+    return jax.lax.scan(lambda s, x: agent.learn(s, *x), agent_state, (samples, k_learn))
 
 
 def summarize(metrics: dict) -> dict:

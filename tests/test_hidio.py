@@ -2,6 +2,7 @@
 training time, across episode starts, terminations inside an option and K = 1), R_h and gamma^K, the hard/soft
 bootstrap masks, and intrinsic-reward relabelling."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -192,3 +193,18 @@ def test_every_feature_trains_the_discriminator(feature):
         losses.append(float(m["disc_loss"]))
         assert all(np.isfinite(float(v)) for v in m.values())
     assert losses[-1] < 0.9 * losses[0], losses
+
+
+def test_presampled_updates_are_the_same_updates():
+    """loop.presample draws an iteration's replay gathers at once: the same samples and steps as drawing each in
+    its update (the same keys), for HIDIO's windows, option transitions and scheduler warm-up flag."""
+    from hidio_jax.loop import run_updates
+
+    agent = _agent(K=3)
+    state, _, records = _simulate(agent)
+    replay = agent.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], records), T), records)
+    run = jax.jit(run_updates, static_argnums=(0, 4, 5))
+    one_by_one = run(agent, state, replay, jax.random.PRNGKey(3), 4, False)
+    presampled = run(agent, state, replay, jax.random.PRNGKey(3), 4, True)
+    chex.assert_trees_all_close(presampled, one_by_one, rtol=1e-6, atol=1e-6)
+    assert float(jnp.max(jnp.abs(one_by_one[1]["worker_critic_loss"]))) > 0

@@ -27,6 +27,7 @@ import envs_mjx
 from experiments.bench.common import device_name, on_gpu, stamp, write_json
 from hidio_jax import config as config_lib
 from hidio_jax.experiment import build
+from hidio_jax.loop import run_updates
 from hidio_jax.train import parse_sets
 
 _NOT_KERNELS = {"parameter", "tuple", "get-tuple-element", "bitcast", "constant", "copy-start", "copy-done",
@@ -99,7 +100,7 @@ def bench_one(task: str, algo: str, batch: int, updates: int, num_envs: int, ove
     agent = exp.agent
 
     def run(agent_state, replay, key):
-        return jax.lax.scan(lambda s, k: agent.update(s, replay, k), agent_state, jax.random.split(key, updates))
+        return run_updates(agent, agent_state, replay, key, updates, cfg.loop.presample)
 
     wall, compile_s, compiled = time_scanned(run, (state.agent, state.replay, jax.random.PRNGKey(1)), updates)
     kernels, conds = body_kernels(compiled.as_text())

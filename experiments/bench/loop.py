@@ -44,7 +44,7 @@ from experiments.bench.sac_vs_brax import brax_sac
 from hidio_jax import config as config_lib
 from hidio_jax import parallel
 from hidio_jax.experiment import build
-from hidio_jax.loop import Trainer
+from hidio_jax.loop import Trainer, run_updates
 from hidio_jax.replay import nbytes
 from hidio_jax.train import parse_sets
 
@@ -71,7 +71,7 @@ def with_mesh(exp):
     t = exp.trainer
     agent = exp.agent.with_devices(parallel.AXIS, 1)
     return Trainer(t.env, agent, t.rollout_length, t.updates_per_iteration, t.replay_rows, t.warmup_steps,
-                   t.scan_iterations, parallel.make_mesh(1))
+                   t.scan_iterations, parallel.make_mesh(1), t.presample)
 
 
 def time_chunks(chunk, state, seconds: float):
@@ -124,14 +124,19 @@ def split(exp, state, updates: int, rollout: int) -> dict:
     def inserts(replay, chunk):
         return jax.lax.scan(lambda r, _: (agent.insert(r, chunk), None), replay, None, length=reps)[0]
 
-    def samples(replay, key):
-        extra = (state.agent.hypers,) if hasattr(state.agent, "hypers") else ()
-        return jax.lax.scan(lambda c, k: (c, agent.sample(replay, k, *extra)), 0,
-                            jax.random.split(key, reps * updates))[1]
+    presample = exp.trainer.presample
+
+    def samples(replay, key):  # an iteration's gathers as the step draws them: at once, or one per update
+        def one(c, k):
+            keys = jax.random.split(k, updates)
+            draw = lambda kk: agent.sample(state.agent, replay, kk)  # noqa: E731
+            return c, (jax.vmap(draw)(keys) if presample else jax.lax.scan(lambda c2, kk: (c2, draw(kk)), 0, keys)[1])
+
+        return jax.lax.scan(one, 0, jax.random.split(key, reps))[1]
 
     def learner(agent_state, replay, key):
-        return jax.lax.scan(lambda s, k: agent.update(s, replay, k), agent_state,
-                            jax.random.split(key, reps * updates))
+        return jax.lax.scan(lambda s, k: run_updates(agent, s, replay, k, updates, presample), agent_state,
+                            jax.random.split(key, reps))
 
     key = jax.random.PRNGKey(7)
     out = {"insert_s": time_scanned(inserts, (state.replay, chunk), reps)[0]}

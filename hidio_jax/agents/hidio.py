@@ -299,17 +299,24 @@ class HIDIOAgent:
         sub = feats.SubTrajectory(sub_states, sub_actions, k)
         return inp, nxt, discount, sub, option
 
-    def sample(self, replay: HIDIOReplay, key: jax.Array, hypers: OptionHypers):
-        """The replay gathers of one update: windows of W rows of the step buffer, their end drawn as if they were
-        K long (a window needs only its option's k + 1), and a batch of option transitions."""
+    def sample(self, state: HIDIOState, replay: HIDIOReplay, key: jax.Array) -> dict:
+        """The replay gathers of one update (the loop may draw an iteration's at once: loop.presample): windows of
+        W rows of the step buffer, their end drawn as if they were K long (a window needs only its option's k + 1),
+        a batch of option transitions, and whether the scheduler has its warm-up of them."""
         k_w, k_s = jax.random.split(key)
-        window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.max_option_length, hypers.option_length)
-        return window, rb.sample_env_ring(replay.options, k_s, self.batch_size)
+        window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.max_option_length,
+                                   state.hypers.option_length)
+        return {"window": window, "options": rb.sample_env_ring(replay.options, k_s, self.batch_size),
+                "scheduler_ready": self.options_held(replay) >= self.scheduler_warmup}
 
     def update(self, state: HIDIOState, replay: HIDIOReplay, key: jax.Array):
-        k_sample, k_next, k_wu, k_su = jax.random.split(key, 4)
+        k_sample, k_learn = jax.random.split(key)
+        return self.learn(state, self.sample(state, replay, k_sample), k_learn)
+
+    def learn(self, state: HIDIOState, sample: dict, key: jax.Array):
+        k_next, k_wu, k_su = jax.random.split(key, 3)
         hypers = state.hypers
-        window, sb = self.sample(replay, k_sample, hypers)
+        window, sb = sample["window"], sample["options"]
         next_obs = window["next_obs"][:, -1]
         next_option, _ = self.scheduler.sample(state.scheduler.actor_params, next_obs, k_next)
         inp, nxt, discount, sub, option = self.worker_batch(window, next_option, hypers)
@@ -335,8 +342,7 @@ class HIDIOAgent:
         def sched_update(s):
             return self.scheduler.update(s, sched_batch, k_su)
 
-        ready = self.options_held(replay) >= self.scheduler_warmup
-        scheduler, sm = update_if(ready, sched_update, state.scheduler)
+        scheduler, sm = update_if(sample["scheduler_ready"], sched_update, state.scheduler)
 
         metrics = {"disc_loss": dl, "intrinsic_reward": jnp.mean(reward),
                    **{f"worker_{k}": v for k, v in wm.items() if k not in ("alpha_loss",)},

@@ -65,15 +65,17 @@ class SACAgent:
     def can_train(self, replay: rb.Replay):
         return replay.size >= 1
 
-    def sample(self, replay: rb.Replay, key: jax.Array):
-        """The replay gathers of one update (experiments/bench/loop.py times them alone)."""
+    def sample(self, state: SACState, replay: rb.Replay, key: jax.Array):
+        """The replay gathers of one update (the loop may draw an iteration's at once: loop.presample)."""
         return rb.sample(replay, key, self.batch_size)
 
-    def update(self, state: SACState, replay: rb.Replay, key: jax.Array):
-        k_batch, k_upd = jax.random.split(key)
-        s = self.sample(replay, k_batch)
+    def learn(self, state: SACState, s, key: jax.Array):
         batch = Batch(s["obs"], s["action"], s["reward"], self.gamma * (1.0 - s["termination"]), s["next_obs"])
-        return self.learner.update(state, batch, k_upd)
+        return self.learner.update(state, batch, key)
+
+    def update(self, state: SACState, replay: rb.Replay, key: jax.Array):
+        k_sample, k_learn = jax.random.split(key)
+        return self.learn(state, self.sample(state, replay, k_sample), k_learn)
 
     def policy_params(self, state: SACState):
         return {"actor": state.actor_params}
