@@ -75,7 +75,7 @@ class BatchedRuns:
 
     @classmethod
     def build(cls, configs: list[ExperimentConfig], devices: int = 1) -> BatchedRuns:
-        """`devices`: spread the runs over this many local devices (a multiple of them each)."""
+        """`devices`: spread the runs over this many local devices (the number of runs a multiple of it)."""
         configs = tuple(configs)
         shared_config(list(configs))
         if configs[0].loop.devices > 1:

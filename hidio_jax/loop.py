@@ -158,7 +158,8 @@ class Trainer:
 
 def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: bool = False):
     """n scanned `agent.update`s on one replay -> (state, metrics stacked [n]). presample: every update's gathers
-    drawn at once first (one vmapped gather per leaf), with the keys agent.update would split for them."""
+    drawn at once first (one vmapped gather per leaf), with the keys agent.update would split for them; an
+    agent's sample may therefore read only state its updates do not change (HIDIO: its option hypers)."""
     keys = jax.random.split(key, n)
     if not presample:
         return jax.lax.scan(lambda s, k: agent.update(s, replay, k), agent_state, keys)
