@@ -15,16 +15,14 @@ import os
 
 import numpy as np
 
+from hidio_jax.run_log import eval_points, read_records
+
 
 def load_evals(path: str) -> list[dict]:
     """The eval records of one run, one per env-step count (a resumed run that re-logs a step keeps the last)."""
-    by_step = {}
-    with open(path) as f:
-        for line in f:
-            r = json.loads(line)
-            if "eval_success_rate" in r:
-                by_step[int(r["env_steps"])] = r
-    return [by_step[s] for s in sorted(by_step)]
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no such metrics file: {path}")
+    return eval_points(read_records(path))
 
 
 def method_curve(paths: list[str]) -> dict:

@@ -79,7 +79,6 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     `devices`: the runs spread over this many local devices (hidio_jax/batched.py).
     Returns {"finished", "env_steps", "curves" (name -> eval points, from the metrics files), timings}."""
     from hidio_jax import checkpoint as ckpt
-    from hidio_jax import replay as rb
 
     t_start = time.perf_counter()
     runs = BatchedRuns.build(cfgs, devices)
@@ -95,7 +94,6 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
         print(f"resumed {len(cfgs)} runs from {meta['dir']}/{meta['step']}"
               f"{'' if meta['with_replay'] else ' (their replay was not saved: starting from empty ones)'}",
               flush=True)
-    with_replay = rb.nbytes(state.replay) / 2**20 <= loop.checkpoint_replay_max_mb
     saver = ckpt.Checkpointer(out_dir, loop.checkpoint_keep) if loop.checkpoint_every else None
     logs, wall_before = [], []
     for name, cfg in zip(names, cfgs, strict=True):
@@ -144,8 +142,8 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
                     record.update({f"eval_{k}": v for k, v in ev.items()})
                 log.write(record)
             if saver and (new_steps >= next_save or done or out_of_time):
-                stop = out_of_time and not done and loop.checkpoint_replay_on_stop
-                saver.save(new_steps, state, cfgs[0], runs.agent.policy_params(state.agent), with_replay or stop,
+                saver.save(new_steps, state, cfgs[0], runs.agent.policy_params(state.agent),
+                           ckpt.keeps_replay(loop, state.replay, stopping=out_of_time and not done),
                            extra_meta={"runs": identities})
                 next_save = (new_steps // loop.checkpoint_every + 1) * loop.checkpoint_every
             if bar is not None:

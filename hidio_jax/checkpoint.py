@@ -52,6 +52,15 @@ def checkpoint_dir(run_dir: str) -> str:
     return os.path.join(os.path.abspath(run_dir), "checkpoints")
 
 
+def keeps_replay(loop: config_lib.LoopConfig, replay, stopping: bool = False) -> bool:
+    """Whether a checkpoint holds the replay: when it is at most loop.checkpoint_replay_max_mb, and at a
+    time-limit stop whatever its size (loop.checkpoint_replay_on_stop: a stop is a planned resume)."""
+    from hidio_jax.replay import nbytes
+
+    small = nbytes(replay) / 2**20 <= loop.checkpoint_replay_max_mb
+    return small or (stopping and loop.checkpoint_replay_on_stop)
+
+
 class Checkpointer:
     def __init__(self, run_dir: str, keep: int = 3):
         ocp = _ocp()

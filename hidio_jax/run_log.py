@@ -27,24 +27,25 @@ def write_json_atomic(path: str, payload) -> None:
     os.replace(tmp, path)
 
 
-def last_record(run_dir: str) -> dict:
-    """The last record of a run dir's metrics.jsonl ({} if none)."""
-    path = os.path.join(run_dir, "metrics.jsonl")
-    if not os.path.isfile(path):
-        return {}
-    last = {}
-    with open(path) as f:
-        for line in f:
-            if line.strip():
-                last = json.loads(line)
-    return last
-
-
-def _records(path: str) -> list[dict]:
+def read_records(path: str) -> list[dict]:
+    """The records of a metrics.jsonl ([] if there is none)."""
     if not os.path.isfile(path):
         return []
     with open(path) as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def last_record(run_dir: str) -> dict:
+    """The last record of a run dir's metrics.jsonl ({} if none)."""
+    records = read_records(os.path.join(run_dir, "metrics.jsonl"))
+    return records[-1] if records else {}
+
+
+def eval_points(records: list[dict]) -> list[dict]:
+    """The eval records by env steps; a resume re-logs the steps after its checkpoint, and the later record of a
+    step is the one that counts."""
+    by_step = {int(r["env_steps"]): r for r in records if "eval_success_rate" in r}
+    return [by_step[s] for s in sorted(by_step)]
 
 
 class RunLog:
@@ -64,8 +65,7 @@ class RunLog:
 
             self._tb = SummaryWriter(os.path.join(run_dir, "tb"))
         # A resumed run's curve starts from the evaluations its earlier commands logged.
-        self.evals: list[dict] = [r for r in _records(os.path.join(run_dir, "metrics.jsonl"))
-                                  if "eval_success_rate" in r]
+        self.evals: list[dict] = eval_points(read_records(os.path.join(run_dir, "metrics.jsonl")))
 
     def write(self, record: dict) -> None:
         if not self.primary:
@@ -81,9 +81,7 @@ class RunLog:
             self.evals.append(record)
 
     def curve_points(self) -> list[dict]:
-        """The eval records by env steps; a resume re-logs the steps after its checkpoint, and the later record
-        of a step is the one that counts."""
-        return sorted({e["env_steps"]: e for e in self.evals}.values(), key=lambda e: e["env_steps"])
+        return eval_points(self.evals)
 
     def plot(self, title: str) -> str | None:
         if not self.evals or not self.primary:

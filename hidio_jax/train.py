@@ -101,7 +101,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     print(describe(cfg), flush=True)
     state = exp.trainer.init(jax.random.PRNGKey(cfg.loop.seed))
     replay_mb = rb.nbytes(state.replay) / 2**20
-    with_replay = replay_mb <= cfg.loop.checkpoint_replay_max_mb
+    with_replay = ckpt.keeps_replay(cfg.loop, state.replay)
     print(f"replay buffer: {replay_mb:.1f} MiB on {jax.devices()[0].platform}; "
           f"{'saved in' if with_replay else 'left out of'} checkpoints "
           f"(loop.checkpoint_replay_max_mb={cfg.loop.checkpoint_replay_max_mb})"
@@ -148,8 +148,8 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
             if "eval_success_rate" in record:  # after the write, so that the curve holds this evaluation
                 log.plot(f"{cfg.algo} on {cfg.env}")
             if saver and (new_steps >= next_save or done or out_of_time):
-                stop = out_of_time and not done and cfg.loop.checkpoint_replay_on_stop
-                saver.save(new_steps, state, cfg, exp.agent.policy_params(state.agent), with_replay or stop)
+                saver.save(new_steps, state, cfg, exp.agent.policy_params(state.agent),
+                           ckpt.keeps_replay(cfg.loop, state.replay, stopping=out_of_time and not done))
                 next_save = (new_steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every
             if bar is not None:
                 bar.update(new_steps - steps)

@@ -44,7 +44,7 @@ from experiments.bench.sac_vs_brax import brax_sac
 from hidio_jax import config as config_lib
 from hidio_jax import parallel
 from hidio_jax.experiment import build
-from hidio_jax.loop import Trainer, run_updates
+from hidio_jax.loop import run_updates
 from hidio_jax.replay import nbytes
 from hidio_jax.train import parse_sets
 
@@ -68,10 +68,8 @@ def loop_config(task, algo, num_envs, batch, ratio, replay, iterations, override
 
 def with_mesh(exp):
     """The experiment's trainer through the sharded path (shard_map, pmean, per-device keys) on one device."""
-    t = exp.trainer
-    agent = exp.agent.with_devices(parallel.AXIS, 1)
-    return Trainer(t.env, agent, t.rollout_length, t.updates_per_iteration, t.replay_rows, t.warmup_steps,
-                   t.scan_iterations, parallel.make_mesh(1), t.presample)
+    return dataclasses.replace(exp.trainer, agent=exp.agent.with_devices(parallel.AXIS, 1),
+                               mesh=parallel.make_mesh(1))
 
 
 def time_chunks(chunk, state, seconds: float):
@@ -127,12 +125,14 @@ def split(exp, state, updates: int, rollout: int) -> dict:
     presample = exp.trainer.presample
 
     def samples(replay, key):  # an iteration's gathers as the step draws them: at once, or one per update
-        def one(c, k):
-            keys = jax.random.split(k, updates)
-            draw = lambda kk: agent.sample(state.agent, replay, kk)  # noqa: E731
-            return c, (jax.vmap(draw)(keys) if presample else jax.lax.scan(lambda c2, kk: (c2, draw(kk)), 0, keys)[1])
+        def draw(k):
+            return agent.sample(state.agent, replay, k)
 
-        return jax.lax.scan(one, 0, jax.random.split(key, reps))[1]
+        def iteration(c, k):
+            keys = jax.random.split(k, updates)
+            return c, (jax.vmap(draw)(keys) if presample else jax.lax.map(draw, keys))
+
+        return jax.lax.scan(iteration, 0, jax.random.split(key, reps))[1]
 
     def learner(agent_state, replay, key):
         return jax.lax.scan(lambda s, k: run_updates(agent, s, replay, k, updates, presample), agent_state,

@@ -26,7 +26,7 @@ import jax
 from experiments import curves
 from experiments.bench.common import RESULTS
 from hidio_jax import config as config_lib
-from hidio_jax.run_log import last_record, write_json_atomic
+from hidio_jax.run_log import last_record, read_records, write_json_atomic
 
 # method -> (algo, overrides)
 METHODS = {
@@ -57,11 +57,7 @@ def run_name(method: str, seed: int) -> str:
 
 
 def read_metrics(run_dir: str) -> list[dict]:
-    path = os.path.join(run_dir, "metrics.jsonl")
-    if not os.path.isfile(path):
-        return []
-    with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+    return read_records(os.path.join(run_dir, "metrics.jsonl"))
 
 
 def progress(run_dir: str) -> tuple[int, float]:
