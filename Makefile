@@ -28,7 +28,7 @@ FRAMES ?= 60
 OUT ?=
 TIME_LIMIT ?=
 
-.PHONY: venv test lint train eval sweep reproduce bench-sweep bench-learner bench-loop render bench-envs agreement clean
+.PHONY: venv test lint train eval sweep reproduce bench-sweep bench-learner bench-loop bench-profile render bench-envs agreement clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -81,6 +81,11 @@ bench-learner: $(STAMP)
 # split, compile time and memory (issue #7); on the GPU machine see scripts/gpu_flags.sh
 bench-loop: $(STAMP)
 	$(BIN)/python -m experiments.bench.loop --task $(or $(ENV),pusher) $(ARGS)
+
+# make bench-profile [ENV=pusher] [ARGS="--what learner,loop,brax --ratio 64"]: where a step's device time goes,
+# kernel by kernel, ours beside brax's (experiments/bench/profile.py)
+bench-profile: $(STAMP)
+	$(BIN)/python -m experiments.bench.profile --task $(or $(ENV),pusher) $(ARGS)
 
 bench-sweep: $(STAMP)
 	$(BIN)/python -m experiments.bench.sweep_cpu

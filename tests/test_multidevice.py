@@ -8,23 +8,34 @@ Also: bad device settings are refused before anything runs."""
 import json
 import os
 import subprocess
-import sys
 
 import pytest
 
 from hidio_jax import config as config_lib
 from hidio_jax import parallel
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from tests.conftest import start_multidevice_checks
 
 
 @pytest.fixture(scope="module")
-def findings(tmp_path_factory):
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false"}
-    r = subprocess.run([sys.executable, "-m", "tests.multidevice_check", str(tmp_path_factory.mktemp("md"))],
-                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+def findings(request):
+    """The checks' JSON line: from the process conftest started after collection (running beside the other
+    tests), or started here when this module's tests were not collected with the fixture (pytest -k ...)."""
+    started = getattr(request.config, "multidevice", None)
+    if started is None:
+        started = request.config.multidevice = start_multidevice_checks()
+    proc, out = started
+    try:
+        proc.wait(timeout=1500)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("the 4-device checks ran past 1500 s")
+
+    def read(name):
+        with open(os.path.join(out, name)) as f:
+            return f.read()
+
+    assert proc.returncode == 0, read("stdout")[-3000:] + read("stderr")[-3000:]
+    return json.loads(read("stdout").strip().splitlines()[-1])
 
 
 def test_same_global_batch_same_update_on_1_and_4_devices(findings):

@@ -35,4 +35,5 @@ def write_json(name: str, payload: dict, out_dir: str | None = None) -> str:
 
 
 def stamp() -> dict:
-    return {"date": datetime.date.today().isoformat(), "jax": jax.__version__, "device": device_name()}
+    return {"date": datetime.date.today().isoformat(), "jax": jax.__version__, "device": device_name(),
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}

@@ -89,18 +89,22 @@ def time_scanned(fn, args, count: int) -> tuple[float, float, object]:
     return (time.perf_counter() - t0) / count, compile_s, compiled
 
 
-def bench_one(task: str, algo: str, batch: int, updates: int, num_envs: int, overrides: dict) -> dict:
-    rows = 64
+def learner_setup(task: str, algo: str, batch: int, num_envs: int, overrides: dict, rows: int = 64):
+    """The experiment of a bare learner at `batch` and its trainer state over a synthetic replay."""
     cfg = config_lib.experiment_config(task, algo, {
         "loop.num_envs": num_envs, "loop.rollout_length": 1, "loop.updates_per_iteration": 0,
         "loop.replay_size": rows * num_envs, "loop.warmup_steps": 0, "loop.iterations_per_call": 1,
         "sac.batch_size": batch, "loop.eval_episodes": 1, **overrides})
     exp = build(cfg)
-    state = synthetic_replay(exp, jax.random.PRNGKey(0), rows)
+    return exp, synthetic_replay(exp, jax.random.PRNGKey(0), rows)
+
+
+def bench_one(task: str, algo: str, batch: int, updates: int, num_envs: int, overrides: dict) -> dict:
+    exp, state = learner_setup(task, algo, batch, num_envs, overrides)
     agent = exp.agent
 
     def run(agent_state, replay, key):
-        return run_updates(agent, agent_state, replay, key, updates, cfg.loop.presample)
+        return run_updates(agent, agent_state, replay, key, updates, exp.trainer.presample)
 
     wall, compile_s, compiled = time_scanned(run, (state.agent, state.replay, jax.random.PRNGKey(1)), updates)
     kernels, conds = body_kernels(compiled.as_text())

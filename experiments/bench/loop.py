@@ -21,7 +21,7 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
   the last epoch, a shim for the removed jax.device_put_replicated installed in the benchmark only.
 
 Results merge into experiments/results/loop_{cpu,gpu}.json (one entry per task, envs, batch, algo and ratio, so
-that several commands build one table) and the headline figures go to perf_{cpu,gpu}.json.
+that several commands build one table) and the headline figures, from all of them, go to perf_{cpu,gpu}.json.
 """
 
 from __future__ import annotations
@@ -184,7 +184,9 @@ def _row_line(r) -> str:
             f"compile {r.get('compile_s', float('nan')):5.1f} s  {parts}{extra}")
 
 
-def _merge(name: str, key: str, value, card: str) -> dict:
+def merged(name: str, card: str) -> dict:
+    """The results file `name` (under $OUT or experiments/results) as it is, so that several commands build one
+    table; empty if it holds another card's rows. Stamped with today's date and this jax."""
     path = os.path.join(os.environ.get("OUT") or RESULTS, name)
     old = {}
     if os.path.exists(path):
@@ -193,8 +195,39 @@ def _merge(name: str, key: str, value, card: str) -> dict:
         if old.get("card") != card:
             old = {}
     old.update({"card": card, **stamp()})
-    old.setdefault("rows", {})[key] = value
+    old.setdefault("rows", {})
     return old
+
+
+def headline(loop: dict) -> dict:
+    """issue #7's headline from the merged loop results (every command's rows on this card): per task, envs, batch
+    and replay ratio, each loop's env steps/s, the raw env's at the same envs, and the ratios between them."""
+    groups: dict[tuple, dict] = {}
+    for key, row in loop["rows"].items():
+        task, envs, batch, kind, ratio = key.split("/")
+        groups.setdefault((task, envs, batch), {})[(kind, ratio)] = row
+    out = []
+    for (task, envs, batch), rows in sorted(groups.items()):
+        raw = rows.get(("raw", "ratio0"), {}).get("env_steps_per_s")
+        for ratio in sorted({r for k, r in rows if k != "raw"}, key=lambda r: float(r[len("ratio"):])):
+            h = {"card": loop["card"], "task": task, "num_envs": int(envs[:-len("envs")]),
+                 "batch": int(batch[len("batch"):]), "replay_ratio": float(ratio[len("ratio"):]),
+                 "raw_env_steps_per_s": raw}
+            for algo in ("hidio", "sac", "brax_sac"):
+                h[f"{algo}_env_steps_per_s"] = rows.get((algo, ratio), {}).get("env_steps_per_s")
+            for algo in ("hidio", "sac"):
+                mine = h[f"{algo}_env_steps_per_s"]
+                if mine and h["brax_sac_env_steps_per_s"]:
+                    h[f"{algo}_over_brax"] = mine / h["brax_sac_env_steps_per_s"]
+                if mine and raw:
+                    h[f"{algo}_over_raw"] = mine / raw
+            for algo in ("hidio", "sac"):
+                row = rows.get((algo, ratio), {})
+                for k in ("compile_s", "replay_share", "mesh1_over_plain"):
+                    if k in row:
+                        h[f"{algo}_{k}"] = row[k]
+            out.append(h)
+    return {"card": loop["card"], "date": loop.get("date"), "jax": loop.get("jax"), "rows": out}
 
 
 def main(argv=None):
@@ -225,18 +258,19 @@ def main(argv=None):
 
     def record(kind: str, ratio, value: dict):
         value = {**value, "command": command, "overrides": {k: str(v) for k, v in overrides.items()}}
-        write_json(f"loop_{tag}.json", _merge(f"loop_{tag}.json", f"{base}/{kind}/ratio{ratio:g}", value, card))
+        out = merged(f"loop_{tag}.json", card)
+        out["rows"][f"{base}/{kind}/ratio{ratio:g}"] = value
+        write_json(f"loop_{tag}.json", out)
+        write_json(f"perf_{tag}.json", headline(out))  # after every row: a command cut short keeps its figures
 
     if args.raw:
         r = raw_env(task, args.num_envs, 200)
         record("raw", 0, r)
         table.append(("raw env", "", r["env_steps_per_s"]))
         print(f"raw env {args.num_envs} envs: {r['env_steps_per_s']:,.0f} env steps/s", flush=True)
-    results = {}
     for algo in args.algos.split(","):
         for r in bench_algo(task, algo, args, overrides):
             record(algo, r["replay_ratio"], r)
-            results[(algo, r["replay_ratio"])] = r
             table.append((algo, r["replay_ratio"], r["env_steps_per_s"]))
     if args.brax:
         env = envs_mjx.make(task)
@@ -250,23 +284,9 @@ def main(argv=None):
             b = brax_sac(task, args.num_envs, args.batch, updates, args.replay, 2 * args.num_envs, steps)
             b.update({"replay_ratio": ratio, "num_timesteps": steps, "episode_length": env.episode_length})
             record("brax_sac", ratio, b)
-            results[("brax_sac", ratio)] = b
             table.append(("brax_sac", ratio, b["env_steps_per_s"]))
             print(f"brax_sac ratio {ratio:5.1f}: {b['env_steps_per_s']:10,.0f} env steps/s "
                   f"(epochs {', '.join(f'{x:,.0f}' for x in b['sps_per_epoch'])})", flush=True)
-    headline = {"card": card, **stamp(), "task": task, "batch": args.batch, "num_envs": args.num_envs,
-                "command": command, "by_ratio": {}}
-    for ratio in args.ratios:
-        h = {"replay_ratio": ratio}
-        for algo in ("hidio", "sac", "brax_sac"):
-            if (algo, ratio) in results:
-                h[f"{algo}_env_steps_per_s"] = results[(algo, ratio)]["env_steps_per_s"]
-        if "brax_sac_env_steps_per_s" in h:
-            for algo in ("hidio", "sac"):
-                if f"{algo}_env_steps_per_s" in h:
-                    h[f"{algo}_over_brax"] = h[f"{algo}_env_steps_per_s"] / h["brax_sac_env_steps_per_s"]
-        headline["by_ratio"][f"{ratio:g}"] = h
-    write_json(f"perf_{tag}_{task}_{args.num_envs}.json", headline)
     print(f"\n{task} on {card}: {args.num_envs} envs, batch {args.batch}, replay {args.replay}")
     print(f"{'loop':10s} {'ratio':>6s} {'env steps/s':>12s}")
     for name, ratio, sps in table:

@@ -59,7 +59,8 @@ def ours(task, algo, num_envs, batch, updates, replay, warmup, measure_steps) ->
             "replay_ratio": cfg.replay_ratio}
 
 
-def brax_sac(task, num_envs, batch, updates, replay, warmup, steps) -> dict:
+def brax_sac(task, num_envs, batch, updates, replay, warmup, steps, hook=None) -> dict:
+    """brax's SAC trainer on our env; `hook(step, metrics)`, if given, after each of its progress calls."""
     install_brax_shim()
     import functools
 
@@ -71,6 +72,8 @@ def brax_sac(task, num_envs, batch, updates, replay, warmup, steps) -> dict:
 
     def progress(n, metrics):
         records.append((n, {k: float(v) for k, v in metrics.items() if k.startswith("training/")}))
+        if hook is not None:
+            hook(n, metrics)
 
     t0 = time.perf_counter()
     sac_train.train(

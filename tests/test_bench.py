@@ -1,0 +1,73 @@
+"""The benchmarks' own logic, on the CPU: experiments/bench/profile.py's reading of a profiler trace (device events
+picked out, busy time as the union of overlapping kernels, per-unit normalisation, a real trace of a scanned
+program) and experiments/bench/loop.py's headline, built from the rows of several commands."""
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+from experiments.bench import loop, profile
+
+
+def _gpu_trace():
+    meta = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
+            {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/host:CPU"}}]
+    def kernel(ts, dur, name, op):
+        return {"ph": "X", "pid": 1, "ts": ts, "dur": dur, "name": name, "args": {"hlo_op": op}}
+
+    kernels = [  # the second kernel overlaps the first by 5 us (two streams); then a 10 us gap, then a gemm
+        kernel(0.0, 10.0, "loop_add_fusion", "loop_add_fusion.3"),
+        kernel(5.0, 10.0, "input_reduce_fusion", "input_reduce_fusion.7"),
+        kernel(25.0, 15.0, "sm90_xmma_gemm_f32", "cublas-gemm.1"),
+        kernel(40.0, 5.0, "gather_fusion", "gather.2")]
+    host = [{"ph": "X", "pid": 2, "ts": 0.0, "dur": 100.0, "name": "PjitFunction", "args": {"hlo_op": "x"}}]
+    return meta + kernels + host
+
+
+def test_summary_of_a_gpu_trace_counts_device_kernels_and_their_union():
+    events = profile.device_events(_gpu_trace())
+    assert len(events) == 4  # the host's event is not device work
+    s = profile.summarise(events, per=2, unit="update")
+    assert s["span_us"] == pytest.approx(45.0 / 2)
+    assert s["busy_us"] == pytest.approx((15.0 + 20.0) / 2)  # [0, 15] and [25, 45]
+    assert s["idle_share"] == pytest.approx(10.0 / 45.0)
+    assert s["kernels"] == 2.0
+    assert s["kinds"]["gemm"] == {"us": 7.5, "kernels": 0.5}
+    assert s["kinds"]["gather"]["kernels"] == 0.5 and s["kinds"]["fusion"]["kernels"] == 1.0
+    assert s["top"][0]["op"] == "cublas-gemm" and s["top"][0]["mean_us"] == 15.0
+
+
+def test_a_trace_without_device_events_is_refused():
+    with pytest.raises(ValueError, match="no device events"):
+        profile.summarise([], per=1, unit="update")
+
+
+def test_a_real_trace_of_a_scanned_program_scales_with_its_length():
+    def scanned(n):
+        return jax.jit(lambda x: jax.lax.scan(lambda c, _: (jnp.tanh(c @ c) * 0.5, None), x, None, length=n)[0])
+
+    x = jnp.ones((32, 32), jnp.float32)
+    short, long = (profile.trace_call(scanned(n), lambda: (x,)) for n in (4, 16))
+    assert short and all("dur" in e for e in short)
+    assert len(long) > 2 * len(short)  # the body's ops, once per iteration
+    s = profile.summarise(long, per=16, unit="iteration")
+    assert s["kinds"]["gemm"]["kernels"] >= 1.0 and 0.0 <= s["idle_share"] < 1.0
+
+
+def test_the_loop_headline_pairs_each_loop_with_brax_and_the_raw_env_at_its_settings():
+    base = "pusher/2048envs/batch2048"
+    rows = {f"{base}/raw/ratio0": {"env_steps_per_s": 600.0},
+            f"{base}/sac/ratio64": {"env_steps_per_s": 90.0, "compile_s": 30.0, "mesh1_over_plain": 0.99},
+            f"{base}/brax_sac/ratio64": {"env_steps_per_s": 60.0},
+            f"{base}/hidio/ratio1": {"env_steps_per_s": 300.0, "replay_share": 0.05},
+            "pusher/1024envs/batch2048/sac/ratio8": {"env_steps_per_s": 10.0}}  # another command's settings
+    h = loop.headline({"card": "X", "date": "d", "jax": "j", "rows": rows})
+    by = {(r["num_envs"], r["replay_ratio"]): r for r in h["rows"]}
+    assert sorted(by) == [(1024, 8.0), (2048, 1.0), (2048, 64.0)]
+    r64, r1 = by[(2048, 64.0)], by[(2048, 1.0)]
+    assert r64["card"] == "X" and r64["task"] == "pusher" and r64["batch"] == 2048
+    assert r64["sac_over_brax"] == pytest.approx(1.5) and r64["sac_over_raw"] == pytest.approx(0.15)
+    assert r64["hidio_env_steps_per_s"] is None and "hidio_over_brax" not in r64
+    assert r64["sac_mesh1_over_plain"] == 0.99 and r64["sac_compile_s"] == 30.0
+    assert r1["hidio_over_raw"] == pytest.approx(0.5) and r1["hidio_replay_share"] == 0.05
+    assert by[(1024, 8.0)]["raw_env_steps_per_s"] is None  # the raw env was measured at 2048 envs only
