@@ -38,15 +38,21 @@ class SACConfig:
     log_std_min: float = -20.0
     log_std_max: float = 2.0
     # The same update computed in one pass per network (True) or in three (False); see sac.SAC._fused_grads.
-    # Off until a GPU shows it faster: on 2 CPU cores it is 1.5x slower (it does more arithmetic, fewer kernels).
+    # Off: slower on both machines measured (2 CPU cores 1.5x; an H200, Pusher batch 2048: SAC 0.90x, HIDIO 0.84x).
     fused_update: bool = False
     # Adam over one vector of all a network's params (optax.flatten) rather than leaf by leaf: the same arithmetic
     # in fewer, larger kernels (scanned update on 2 CPU cores: SAC 315 -> 286 instructions, HIDIO 801 -> 688, but
     # 5-8% slower there). Off until a GPU measures it.
     flat_optimizer: bool = False
+    # > 0: the critic's target and gradient on this GPU stream while the actor's runs on the main one (XLA's stream
+    # annotation, hidio_jax/streams.py; the same arithmetic; ignored without a GPU). 0: one stream. Off until a GPU
+    # measures it.
+    critic_stream: int = 0
 
     def validate(self) -> None:
         _positive(self, "learning_rate", "batch_size", "target_update_period", "target_entropy_delta")
+        if self.critic_stream < 0:
+            raise ValueError(f"sac.critic_stream must be >= 0 (0: the main stream), got {self.critic_stream}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"sac.hidden must be non-empty positive sizes, got {self.hidden}")
         if not 0.0 <= self.gamma <= 1.0:
@@ -139,8 +145,14 @@ class HIDIOConfig:
     # Options drawn uniformly from [-1, 1]^D instead of by the scheduler while training (the worker and the
     # discriminator learn alone: the paper's pre-training baseline, and the option-discovery check in the tests).
     uniform_options: bool = False
+    # > 0: the scheduler's whole update on this GPU stream while the worker's and the discriminator's run on the
+    # main one (hidio_jax/streams.py; the same arithmetic). The scheduler's own sac.critic_stream is then 0 (XLA
+    # does not nest them); one device only (its gradient average would sit inside the stream). 0: one stream.
+    scheduler_stream: int = 0
 
     def validate(self) -> None:
+        if self.scheduler_stream < 0:
+            raise ValueError(f"hidio.scheduler_stream must be >= 0 (0: the main stream), got {self.scheduler_stream}")
         if self.option_length < 1:
             raise ValueError(f"hidio.option_length (K) must be >= 1, got {self.option_length}")
         if self.option_dim < 1:
@@ -173,6 +185,9 @@ class ExperimentConfig:
         if self.sac.batch_size % self.loop.devices:
             raise ValueError(f"sac.batch_size={self.sac.batch_size} does not split over loop.devices="
                              f"{self.loop.devices}: use a multiple of {self.loop.devices}")
+        if self.algo == "hidio" and self.hidio.scheduler_stream and self.loop.devices > 1:
+            raise ValueError(f"hidio.scheduler_stream={self.hidio.scheduler_stream} needs loop.devices=1 (the "
+                             f"scheduler's gradient average would run inside the stream), got {self.loop.devices}")
 
     @property
     def replay_ratio(self) -> float:

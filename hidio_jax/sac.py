@@ -24,6 +24,7 @@ from hidio_jax.networks import (
     target_entropy,
 )
 from hidio_jax.parallel import pmean
+from hidio_jax.streams import on_stream
 
 
 # --- losses ---------------------------------------------------------------------------------------------------
@@ -106,6 +107,7 @@ class SAC:
     make_torso: Any = None
     fused: bool = False  # one pass per network for all three losses (`_fused_grads`); False: three passes
     flat_optimizer: bool = False  # Adam on the params flattened into one vector (optax.flatten)
+    critic_stream: int = 0  # > 0: the critic's target and gradient on this GPU stream, beside the actor's (streams.py)
     axis_name: str | None = None  # data parallel: gradients are averaged over this mesh axis (hidio_jax/parallel.py)
 
     @classmethod
@@ -114,7 +116,7 @@ class SAC:
                    target_update_period=cfg.target_update_period,
                    target_entropy=target_entropy(action_dim, cfg.target_entropy_delta), fixed_alpha=cfg.fixed_alpha,
                    init_log_alpha=cfg.init_log_alpha, log_std_min=cfg.log_std_min, log_std_max=cfg.log_std_max,
-                   fused=cfg.fused_update, flat_optimizer=cfg.flat_optimizer, **kw)
+                   fused=cfg.fused_update, flat_optimizer=cfg.flat_optimizer, critic_stream=cfg.critic_stream, **kw)
 
     @property
     def actor(self) -> nn.Module:
@@ -164,16 +166,22 @@ class SAC:
 
     def _separate_grads(self, state: SACState, batch: Batch, k_next, k_pi, alpha):
         """The textbook order: the target from a pass of the actor and the target critic, then the critic's
-        gradient, then the actor's through a third critic pass."""
-        next_a, next_logp = self.sample(state.actor_params, batch.next_obs, k_next)
-        next_q = self.critic.apply(state.target_critic_params, batch.next_obs, next_a)
-        target = soft_td_target(batch.reward, batch.discount, next_q, next_logp, alpha)
+        gradient, then the actor's through a third critic pass (with critic_stream, the critic's side on a stream of
+        its own, beside the actor's)."""
+        def critic_side(state, batch, eps, alpha):  # needs nothing of the actor's side: it may run beside it
+            mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
+            next_a, next_logp = tanh_gaussian_from_noise(mean, log_std, eps)
+            next_q = self.critic.apply(state.target_critic_params, batch.next_obs, next_a)
+            target = soft_td_target(batch.reward, batch.discount, next_q, next_logp, alpha)
 
-        def c_loss(p):
-            q = self.critic.apply(p, batch.obs, batch.action)
-            return critic_loss(q, target), q
+            def c_loss(p):
+                q = self.critic.apply(p, batch.obs, batch.action)
+                return critic_loss(q, target), q
 
-        (c_val, q), c_grad = jax.value_and_grad(c_loss, has_aux=True)(state.critic_params)
+            return jax.value_and_grad(c_loss, has_aux=True)(state.critic_params), target
+
+        eps = self.noise(k_next, (batch.reward.shape[0], self.action_dim))  # drawn here: no sampler in the side
+        ((c_val, q), c_grad), target = on_stream(self.critic_stream, critic_side, state, batch, eps, alpha)
 
         def a_loss(p):
             a, logp = self.sample(p, batch.obs, k_pi)

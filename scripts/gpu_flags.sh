@@ -2,9 +2,10 @@
 # bare learner under each XLA flag set, each in its own process (XLA reads its flags once), while time is left.
 #   source scripts/device_prelude.sh && bash scripts/gpu_flags.sh [loop bench flags]
 # BUDGET_S: seconds the whole command may take (default 560); LOOP_S: the loop bench's share (default half);
-# FLAG_SETS (default "prelude graphs xla_default"); ENVS=0 skips the env step; VARIANTS (default "fused flat
-# no_presample"): the learner with sac.fused_update / sac.flat_optimizer on, or loop.presample off (the prelude's
-# flags).
+# FLAG_SETS (default "prelude graphs xla_default"); ENVS=0 skips the env step; VARIANTS (default "streams flat
+# no_presample"; also "fused"): the learner with the critic and HIDIO's scheduler on streams of their own
+# (sac.critic_stream=1 hidio.scheduler_stream=2), sac.flat_optimizer / sac.fused_update on, or loop.presample off
+# (the prelude's flags).
 # Everything lands in $OUT/perf.tgz. A short one (machines here are often taken back mid-call, and a call taken
 # back returns nothing): BUDGET_S=220 LOOP_S=130 FLAG_SETS="prelude graphs" ENVS=0 VARIANTS= ... --ratios 8 --mesh 8
 set -o pipefail
@@ -26,7 +27,7 @@ for name in ${FLAG_SETS:-prelude graphs xla_default}; do
   [ "${ENVS:-1}" = 1 ] && runs+=("$name envs")
   runs+=("$name learner")
 done
-for v in ${VARIANTS-fused flat no_presample}; do runs+=("prelude $v"); done
+for v in ${VARIANTS-streams flat no_presample}; do runs+=("prelude $v"); done
 for r in "${runs[@]}"; do
   set -- $r
   t=$(left); [ "$t" -gt 30 ] || { echo "== no time left for: $r"; continue; }
@@ -37,10 +38,12 @@ for r in "${runs[@]}"; do
             --batches 2048 2>&1 | grep -E "batch +2048:" ;;
     learner) XLA_FLAGS="${SETS[$1]}" OUT="$OUT/res/flags_$1" timeout "$t" $PY -m experiments.bench.learner \
                --task "$TASK" --batches 2048 2>&1 | grep -E "batch +2048:" ;;
-    fused|flat|no_presample)
-      declare -A SET=([fused]=sac.fused_update=true [flat]=sac.flat_optimizer=true [no_presample]=loop.presample=false)
+    fused|flat|no_presample|streams)
+      declare -A SET=([fused]=sac.fused_update=true [flat]=sac.flat_optimizer=true [no_presample]=loop.presample=false
+                      [streams]="sac.critic_stream=1 hidio.scheduler_stream=2")
+      sets=(); for kv in ${SET[$2]}; do sets+=(--set "$kv"); done
       OUT="$OUT/res/$2" timeout "$t" $PY -m experiments.bench.learner --task "$TASK" --batches 2048 \
-        --set "${SET[$2]}" 2>&1 | grep -E "batch +2048:" ;;
+        "${sets[@]}" 2>&1 | grep -E "batch +2048:" ;;
   esac
 done
 tar czf "$OUT/perf.tgz" -C "$OUT" res

@@ -71,3 +71,34 @@ def test_the_loop_headline_pairs_each_loop_with_brax_and_the_raw_env_at_its_sett
     assert r64["sac_mesh1_over_plain"] == 0.99 and r64["sac_compile_s"] == 30.0
     assert r1["hidio_over_raw"] == pytest.approx(0.5) and r1["hidio_replay_share"] == 0.05
     assert by[(1024, 8.0)]["raw_env_steps_per_s"] is None  # the raw env was measured at 2048 envs only
+
+
+def test_kernels_of_the_scanned_update_count_the_bodies_of_its_calls():
+    """experiments/bench/learner.py's count: fusions one each, a call or an async call (a part on a stream of its
+    own) by its body's instructions, bookkeeping (tuples, parameters, async-done) not at all, conditionals apart."""
+    from experiments.bench.learner import body_kernels
+
+    hlo = """
+%callee (p: f32[2]) -> f32[2] {
+  %p = f32[2]{0} parameter(0)
+  %a = f32[2]{0} fusion(f32[2]{0} %p), kind=kLoop, calls=%fused_a
+  ROOT %b = f32[2]{0} fusion(f32[2]{0} %a), kind=kLoop, calls=%fused_b
+}
+
+%body (t: (s32[], f32[2])) -> (s32[], f32[2]) {
+  %t = (s32[], f32[2]{0}) parameter(0)
+  %i = s32[] get-tuple-element((s32[], f32[2]{0}) %t), index=0
+  %x = f32[2]{0} get-tuple-element((s32[], f32[2]{0}) %t), index=1
+  %c = f32[2]{0} call(f32[2]{0} %x), to_apply=%callee
+  %s = ((f32[2]{0}), f32[2]{0}, s32[]) async-start(f32[2]{0} %c), calls=%callee
+  %d = f32[2]{0} async-done(((f32[2]{0}), f32[2]{0}, s32[]) %s)
+  %k = f32[2]{0} conditional(pred[] %q, f32[2]{0} %d, f32[2]{0} %d), true_computation=%callee, false_computation=%callee
+  %n = s32[] add(s32[] %i, s32[] %one)
+  ROOT %r = (s32[], f32[2]{0}) tuple(s32[] %n, f32[2]{0} %k)
+}
+
+ENTRY %main () -> () {
+  %w = (s32[], f32[2]{0}) while((s32[], f32[2]{0}) %init), condition=%cond, body=%body
+}
+"""
+    assert body_kernels(hlo) == (2 + 2 + 1 + 1, 1)

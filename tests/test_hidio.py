@@ -2,6 +2,8 @@
 training time, across episode starts, terminations inside an option and K = 1), R_h and gamma^K, the hard/soft
 bootstrap masks, and intrinsic-reward relabelling."""
 
+import dataclasses
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -208,3 +210,33 @@ def test_presampled_updates_are_the_same_updates():
     presampled = run(agent, state, replay, jax.random.PRNGKey(3), 4, True)
     chex.assert_trees_all_close(presampled, one_by_one, rtol=1e-6, atol=1e-6)
     assert float(jnp.max(jnp.abs(one_by_one[1]["worker_critic_loss"]))) > 0
+
+
+def test_scheduler_on_its_own_stream_is_the_same_update():
+    """hidio.scheduler_stream runs the scheduler's update in a stream-annotated call (beside the worker's on a GPU),
+    its own critic on the main stream (XLA does not nest streams): the same steps as on one stream."""
+    from hidio_jax.loop import run_updates
+
+    agent = _agent(K=3)
+    state, _, records = _simulate(agent)
+    replay = agent.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], records), T), records)
+    streamed = dataclasses.replace(agent, scheduler_stream=2,
+                                   scheduler=dataclasses.replace(agent.scheduler, critic_stream=0))
+    run = jax.jit(run_updates, static_argnums=(0, 4, 5))
+    text = run.lower(streamed, state, replay, jax.random.PRNGKey(3), 2, True).as_text()
+    assert '_xla_stream_annotation = "2"' in text
+    one = run(agent, state, replay, jax.random.PRNGKey(3), 2, True)
+    two = run(streamed, state, replay, jax.random.PRNGKey(3), 2, True)
+    chex.assert_trees_all_close(two, one, rtol=1e-6, atol=1e-6)
+    assert float(jnp.max(jnp.abs(one[1]["scheduler_critic_loss"]))) > 0
+
+
+def test_scheduler_stream_settings_are_checked():
+    cfg = config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": 1, "sac.critic_stream": 3})
+    agent = HIDIOAgent.from_config(cfg, 4, 2)
+    assert agent.scheduler_stream == 1 and agent.scheduler.critic_stream == 0 and agent.worker.critic_stream == 3
+    with pytest.raises(ValueError, match="hidio.scheduler_stream must be >= 0"):
+        config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": -1}).validate()
+    with pytest.raises(ValueError, match="hidio.scheduler_stream=1 needs loop.devices=1"):
+        config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": 1, "loop.devices": 2,
+                                                          "loop.num_envs": 8}).validate()

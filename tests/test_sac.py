@@ -145,3 +145,31 @@ def test_flat_optimizer_is_the_same_adam():
     chex.assert_trees_all_close(out["flat"], out["leaves"], rtol=1e-5, atol=1e-6)
     moved = jax.tree_util.tree_leaves(out["flat"][1])[0] - jax.tree_util.tree_leaves(state.critic_params)[0]
     assert float(jnp.max(jnp.abs(moved))) > 1e-4
+
+
+def test_critic_on_its_own_stream_is_the_same_update():
+    """sac.critic_stream puts the critic's side in a stream-annotated call (XLA runs it beside the actor's on a
+    GPU; here, an ordinary call): the compiled update carries the annotation and takes the same steps."""
+    learner = _learner(period=1)
+    state = learner.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
+    streamed = dataclasses.replace(learner, critic_stream=1)
+    batch, key = _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2)
+    assert '_xla_stream_annotation = "1"' in jax.jit(streamed.update).lower(state, batch, key).as_text()
+    assert "_xla_stream_annotation" not in jax.jit(learner.update).lower(state, batch, key).as_text()
+    out = {}
+    for name, lr in (("one", learner), ("two", streamed)):
+        s, upd = state, jax.jit(lr.update)
+        for i in range(3):
+            s, m = upd(s, _batch(jax.random.PRNGKey(1 + i)), jax.random.PRNGKey(10 + i))
+        out[name] = (s, m)
+    chex.assert_trees_all_close(out["two"], out["one"], rtol=1e-6, atol=1e-7)
+
+
+def test_a_negative_stream_is_refused():
+    from hidio_jax import config as config_lib
+    from hidio_jax.streams import on_stream
+
+    with pytest.raises(ValueError, match="sac.critic_stream must be >= 0"):
+        config_lib.experiment_config("reacher", "sac", {"sac.critic_stream": -1}).validate()
+    with pytest.raises(ValueError, match="stream must be >= 0"):
+        on_stream(-2, lambda x: x, 1.0)

@@ -31,21 +31,32 @@ from hidio_jax.loop import run_updates
 from hidio_jax.train import parse_sets
 
 _NOT_KERNELS = {"parameter", "tuple", "get-tuple-element", "bitcast", "constant", "copy-start", "copy-done",
-                "after-all", "partition-id", "replica-id", "opt-barrier"}
+                "after-all", "partition-id", "replica-id", "opt-barrier", "async-done", "async-update"}
+_CALLERS = {"call", "async-start"}  # their called computation's instructions count, not the caller itself
 
 
 def body_kernels(hlo_text: str) -> tuple[int, int]:
     """(instructions that launch work, conditionals) in the largest while body of an optimised HLO module (the
-    scanned update). A nested loop or conditional counts as one; on a GPU each conditional is a host sync."""
-    bodies = re.findall(r"\n(%?[\w.\-]+) \(.*?\) -> .*? \{\n(.*?)\n\}", hlo_text, re.S)
+    scanned update), the bodies of the calls it makes included (a part put on a stream of its own is an async call;
+    hidio_jax/streams.py). A nested loop or conditional counts as one; on a GPU each conditional is a host sync."""
+    bodies = dict(re.findall(r"\n(%?[\w.\-]+) \(.*?\) -> .*? \{\n(.*?)\n\}", hlo_text, re.S))
     whiles = set(re.findall(r"body=(%?[\w.\-]+)", hlo_text))
-    best = (0, 0)
-    for name, text in bodies:
-        if name not in whiles:
-            continue
-        ops = re.findall(r"^\s*(?:ROOT )?%?[\w.\-]+ = .*?\s([a-z][\w\-]*)\(", text, re.M)
-        best = max(best, (sum(op not in _NOT_KERNELS for op in ops), ops.count("conditional")))
-    return best
+
+    def count(name: str, depth: int = 0) -> tuple[int, int]:
+        kernels = conds = 0
+        for line in bodies.get(name, "").splitlines():
+            m = re.match(r"\s*(?:ROOT )?%?[\w.\-]+ = .*?\s([a-z][\w\-]*)\(", line)
+            if not m or m.group(1) in _NOT_KERNELS:
+                continue
+            called = re.search(r"(?:to_apply|calls)=(%?[\w.\-]+)", line)
+            if m.group(1) in _CALLERS and called and depth < 8:
+                k, c = count(called.group(1), depth + 1)
+                kernels, conds = kernels + k, conds + c
+            else:
+                kernels, conds = kernels + 1, conds + (m.group(1) == "conditional")
+        return kernels, conds
+
+    return max((count(name) for name in bodies if name in whiles), default=(0, 0))
 
 
 def synthetic_records(record, rows: int, key: jax.Array, option_length: int):

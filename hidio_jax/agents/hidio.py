@@ -39,6 +39,7 @@ from hidio_jax.discriminator import Discriminator, discriminator_loss, intrinsic
 from hidio_jax.networks import WorkerTorso, target_entropy
 from hidio_jax.parallel import pmean, psum
 from hidio_jax.sac import SAC, Batch, SACState, update_if
+from hidio_jax.streams import on_stream
 
 
 @flax.struct.dataclass
@@ -96,18 +97,21 @@ class HIDIOAgent:
     min_option_length: int = 0
     features: tuple[str, ...] = ()
     axis_name: str | None = None  # data parallel (hidio_jax/parallel.py); see with_devices
+    scheduler_stream: int = 0  # > 0: the scheduler's update on this GPU stream, beside the worker's (streams.py)
 
     @classmethod
     def from_config(cls, cfg, obs_size: int, action_size: int) -> HIDIOAgent:
         h, s = cfg.hidio, cfg.sac
         scheduler = SAC.from_config(s, h.option_dim)
         scheduler = dataclasses.replace(
-            scheduler, target_entropy=target_entropy(h.option_dim, h.scheduler_target_entropy_delta))
+            scheduler, target_entropy=target_entropy(h.option_dim, h.scheduler_target_entropy_delta),
+            critic_stream=0 if h.scheduler_stream else scheduler.critic_stream)  # XLA does not nest streams
         worker = dataclasses.replace(SAC.from_config(s, action_size), hidden=tuple(h.worker_hidden),
                                      fixed_alpha=h.worker_alpha)
         agent = cls(scheduler, worker, Discriminator(tuple(h.discriminator_hidden), h.option_dim), obs_size,
                     action_size, h.option_length, h.option_dim, h.feature, h.shortsighted, s.gamma, s.batch_size,
-                    s.learning_rate, h.scheduler_warmup, h.uniform_options, h.worker_embed)
+                    s.learning_rate, h.scheduler_warmup, h.uniform_options, h.worker_embed,
+                    scheduler_stream=h.scheduler_stream)
         return agent.with_shapes()
 
     def with_shapes(self, max_option_length: int = 0, min_option_length: int = 0,
@@ -317,6 +321,15 @@ class HIDIOAgent:
         k_next, k_wu, k_su = jax.random.split(key, 3)
         hypers = state.hypers
         window, sb = sample["window"], sample["options"]
+        # First in program order, so that with scheduler_stream its stream starts before the worker's work.
+        sched_batch = Batch(sb["obs"], sb["option"], sb["reward"], sb["discount"], sb["next_obs"])
+
+        def scheduler_side(ready, s, batch, key):  # needs nothing of the worker's: it may run beside it
+            return update_if(ready, lambda st: self.scheduler.update(st, batch, key), s)
+
+        scheduler, sm = on_stream(self.scheduler_stream, scheduler_side, sample["scheduler_ready"], state.scheduler,
+                                  sched_batch, k_su)
+
         next_obs = window["next_obs"][:, -1]
         next_option, _ = self.scheduler.sample(state.scheduler.actor_params, next_obs, k_next)
         inp, nxt, discount, sub, option = self.worker_batch(window, next_option, hypers)
@@ -336,13 +349,6 @@ class HIDIOAgent:
 
         worker, wm = self.worker.update(
             state.worker, Batch(inp, window["action"][:, -1], reward, discount, nxt), k_wu)
-
-        sched_batch = Batch(sb["obs"], sb["option"], sb["reward"], sb["discount"], sb["next_obs"])
-
-        def sched_update(s):
-            return self.scheduler.update(s, sched_batch, k_su)
-
-        scheduler, sm = update_if(sample["scheduler_ready"], sched_update, state.scheduler)
 
         metrics = {"disc_loss": dl, "intrinsic_reward": jnp.mean(reward),
                    **{f"worker_{k}": v for k, v in wm.items() if k not in ("alpha_loss",)},
