@@ -1,7 +1,7 @@
 """The whole training loop on one device (issue #7 (a), (c)-(e)): env steps/s of our SAC and HIDIO loops at several
 replay ratios, where the time of a step goes, brax's SAC trainer at the same settings, and the raw env ceiling.
 
-    python -m experiments.bench.loop [--task pusher] [--num-envs 2048] [--batch 2048] [--ratios 1,8,64]
+    python -m experiments.bench.loop [--task pusher] [--num-envs 2048[,4096,...]] [--batch 2048] [--ratios 1,8,64]
                                      [--algos sac,hidio] [--brax] [--mesh] [--replay 524288] [--seconds 6]
                                      [--set KEY=VALUE ...]
 
@@ -146,13 +146,13 @@ def split(exp, state, updates: int, rollout: int) -> dict:
     return out
 
 
-def bench_algo(task, algo, args, overrides) -> list[dict]:
+def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
     rows, collect = [], None
     for ratio in args.ratios:
-        updates, rollout = updates_and_rollout(ratio, args.num_envs, args.batch)
-        cfg = loop_config(task, algo, args.num_envs, args.batch, ratio, args.replay, args.iterations, overrides)
+        updates, rollout = updates_and_rollout(ratio, num_envs, args.batch)
+        cfg = loop_config(task, algo, num_envs, args.batch, ratio, args.replay, args.iterations, overrides)
         exp = build(cfg)
-        row = {"task": task, "algo": algo, "num_envs": args.num_envs, "batch": args.batch,
+        row = {"task": task, "algo": algo, "num_envs": num_envs, "batch": args.batch,
                "replay_ratio": cfg.replay_ratio, "updates_per_iteration": updates, "rollout_length": rollout,
                "replay_size": cfg.loop.replay_size, "iterations_per_chunk": exp.trainer.scan_iterations}
         timed, state = warm_and_time(exp.trainer, args.seconds)
@@ -233,7 +233,7 @@ def headline(loop: dict) -> dict:
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="pusher")
-    p.add_argument("--num-envs", type=int, default=2048)
+    p.add_argument("--num-envs", default="2048", help="comma-separated: each is measured in turn (scaling)")
     p.add_argument("--batch", type=int, default=2048)
     p.add_argument("--ratios", default="1,8,64")
     p.add_argument("--algos", default="sac,hidio")
@@ -248,12 +248,24 @@ def main(argv=None):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
     args = p.parse_args(argv)
     args.ratios = [float(r) for r in args.ratios.split(",")]
+    args.num_envs = [int(n) for n in args.num_envs.split(",")]
     task = envs_mjx.canonical_name(args.task)
     overrides = parse_sets(args.set, "--set")
     card = device_name()
     tag = "gpu" if on_gpu() else "cpu"
     command = " ".join(["python -m experiments.bench.loop", *(sys.argv[1:] if argv is None else argv)])
-    base = f"{task}/{args.num_envs}envs/batch{args.batch}"
+    table = []
+    for num_envs in args.num_envs:
+        table += bench_envs(task, num_envs, args, overrides, card, tag, command)
+    print(f"\n{task} on {card}: batch {args.batch}, replay {args.replay}")
+    print(f"{'loop':10s} {'envs':>6s} {'ratio':>6s} {'env steps/s':>12s}")
+    for name, num_envs, ratio, sps in table:
+        print(f"{name:10s} {num_envs:6d} {ratio!s:>6s} {sps:12,.0f}")
+
+
+def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tuple]:
+    """Every asked-for loop at `num_envs`, each row recorded as soon as it is measured; the table's rows."""
+    base = f"{task}/{num_envs}envs/batch{args.batch}"
     table = []
 
     def record(kind: str, ratio, value: dict):
@@ -264,33 +276,30 @@ def main(argv=None):
         write_json(f"perf_{tag}.json", headline(out))  # after every row: a command cut short keeps its figures
 
     if args.raw:
-        r = raw_env(task, args.num_envs, 200)
+        r = raw_env(task, num_envs, 200)
         record("raw", 0, r)
-        table.append(("raw env", "", r["env_steps_per_s"]))
-        print(f"raw env {args.num_envs} envs: {r['env_steps_per_s']:,.0f} env steps/s", flush=True)
+        table.append(("raw env", num_envs, "", r["env_steps_per_s"]))
+        print(f"raw env {num_envs} envs: {r['env_steps_per_s']:,.0f} env steps/s", flush=True)
     for algo in args.algos.split(","):
-        for r in bench_algo(task, algo, args, overrides):
+        for r in bench_algo(task, algo, num_envs, args, overrides):
             record(algo, r["replay_ratio"], r)
-            table.append((algo, r["replay_ratio"], r["env_steps_per_s"]))
+            table.append((algo, num_envs, r["replay_ratio"], r["env_steps_per_s"]))
     if args.brax:
         env = envs_mjx.make(task)
         for ratio in args.ratios:
-            updates, rollout = updates_and_rollout(ratio, args.num_envs, args.batch)
+            updates, rollout = updates_and_rollout(ratio, num_envs, args.batch)
             if rollout != 1:
-                print(f"brax at ratio {ratio:g}: needs {updates}/{rollout} updates per env step, not an integer: "
-                      f"skipped", flush=True)
+                print(f"brax at ratio {ratio:g}, {num_envs} envs: needs {updates}/{rollout} updates per env step, "
+                      f"not an integer: skipped", flush=True)
                 continue
-            steps = 2 * args.replay + 8 * args.num_envs * 8  # well past a full replay, for the last epoch
-            b = brax_sac(task, args.num_envs, args.batch, updates, args.replay, 2 * args.num_envs, steps)
+            steps = 2 * args.replay + 8 * num_envs * 8  # well past a full replay, for the last epoch
+            b = brax_sac(task, num_envs, args.batch, updates, args.replay, 2 * num_envs, steps)
             b.update({"replay_ratio": ratio, "num_timesteps": steps, "episode_length": env.episode_length})
             record("brax_sac", ratio, b)
-            table.append(("brax_sac", ratio, b["env_steps_per_s"]))
+            table.append(("brax_sac", num_envs, ratio, b["env_steps_per_s"]))
             print(f"brax_sac ratio {ratio:5.1f}: {b['env_steps_per_s']:10,.0f} env steps/s "
                   f"(epochs {', '.join(f'{x:,.0f}' for x in b['sps_per_epoch'])})", flush=True)
-    print(f"\n{task} on {card}: {args.num_envs} envs, batch {args.batch}, replay {args.replay}")
-    print(f"{'loop':10s} {'ratio':>6s} {'env steps/s':>12s}")
-    for name, ratio, sps in table:
-        print(f"{name:10s} {ratio!s:>6s} {sps:12,.0f}")
+    return table
 
 
 if __name__ == "__main__":
