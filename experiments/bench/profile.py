@@ -12,7 +12,8 @@ device events (the GPU's kernels and copies; on a CPU, XLA's per-op events) are 
   kinds  gemm (cuBLAS, Triton and other matmuls), gather (gathers, dynamic slices, scatters), copy (memcpy, memset,
          copies), fusion (the rest: elementwise and reductions).
 learner: `--updates` scanned updates of `agent.update` on a synthetic replay (experiments/bench/learner.py), per
-update. loop: one training chunk of experiments/bench/loop.py's config at `--ratio` (after a chunk of warm-up and
+update, with the loop bench's nets (brax's defaults, experiments/bench/loop.py NETS) as the other two use.
+loop: one training chunk of experiments/bench/loop.py's config at `--ratio` (after a chunk of warm-up and
 training), per env step. brax: brax's SAC trainer on the loop's settings, traced over one epoch between two of its
 progress calls; its largest program (the training epoch) per env step, so that `loop` and `brax` compare directly.
 Writes experiments/results/profile_{cpu,gpu}.json (one entry per task, what, algo, envs, batch and ratio).
@@ -130,7 +131,7 @@ def trace_call(fn, make_args) -> list[dict]:
 
 
 def profile_learner(task, algo, batch, updates, overrides) -> dict:
-    exp, state = learner_bench.learner_setup(task, algo, batch, 1024, overrides)
+    exp, state = learner_bench.learner_setup(task, algo, batch, 1024, {**loop_bench.NETS, **overrides})
 
     def run(agent_state, replay, key):
         return run_updates(exp.agent, agent_state, replay, key, updates, exp.trainer.presample)
