@@ -109,8 +109,11 @@ class MjxEnv(Env):
         self.config = config if config is not None else self.config_cls()
         self.config.validate()
         self.mj_model = load_model(self.xml_name, self.config)
-        self.mjx_model = mjx.put_model(self.mj_model, impl="jax")
-        self._init_data = mjx.make_data(self.mjx_model)
+        # On this process's own first device: with several processes (jax.distributed) the default, device 0 of
+        # the cluster, may be another host's.
+        device = jax.local_devices()[0]
+        self.mjx_model = mjx.put_model(self.mj_model, impl="jax", device=device)
+        self._init_data = mjx.make_data(self.mjx_model, device=device)
 
     # --- brax contract -------------------------------------------------------------------------------------
     @property

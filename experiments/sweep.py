@@ -35,7 +35,7 @@ from experiments.curves import load_evals
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
-from hidio_jax.loop import TRACE_COUNTS, summarize
+from hidio_jax.loop import TRACE_COUNTS, for_steps_left, summarize
 from hidio_jax.run_log import RunLog, last_record, versions, write_json_atomic
 from hidio_jax.train import eval_summary, parse_sets
 
@@ -117,11 +117,12 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     every = loop.eval_every
     next_eval = None if not every else (0 if steps == 0 else (steps // every + 1) * every)
     next_save = (steps // loop.checkpoint_every + 1) * loop.checkpoint_every if saver else None
-    first_chunk_s = None
+    first_chunk_s, short = None, {}
     try:
         while steps < loop.total_steps:
             t0 = time.perf_counter()
-            state, metrics = runs.chunk(state)
+            state, metrics = for_steps_left(runs, loop.total_steps - steps, loop.env_steps_per_iteration,
+                                            short).chunk(state)
             new_steps = int(state.env_steps[0])
             dt = time.perf_counter() - t0
             first_chunk_s = dt if first_chunk_s is None else first_chunk_s

@@ -156,6 +156,21 @@ class Trainer:
         object.__setattr__(self, "_cache", {})
 
 
+def for_steps_left(runner, steps_left: int, steps_per_iteration: int, cache: dict):
+    """`runner` (a Trainer, or a BatchedRuns over one), or, where fewer iterations are left than its chunk scans,
+    the same with a chunk of just those: a run ends at its total_steps, not up to a chunk past it. The short one
+    is compiled once per length (kept in `cache`), at a run's end only; a chunk's iterations draw their keys from
+    the state, so the run is the one that a single chunk length would give."""
+    trainer = getattr(runner, "trainer", runner)
+    left = max(1, -(-steps_left // steps_per_iteration))
+    if left >= trainer.scan_iterations:
+        return runner
+    if left not in cache:
+        short = dataclasses.replace(trainer, scan_iterations=left)
+        cache[left] = short if runner is trainer else dataclasses.replace(runner, trainer=short)
+    return cache[left]
+
+
 def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: bool = False):
     """n scanned `agent.update`s on one replay -> (state, metrics stacked [n]). presample: every update's gathers
     drawn at once first (one vmapped gather per leaf), with the keys agent.update would split for them; an

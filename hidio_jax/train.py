@@ -27,7 +27,7 @@ from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
 from hidio_jax.experiment import build
-from hidio_jax.loop import summarize
+from hidio_jax.loop import for_steps_left, summarize
 from hidio_jax.run_log import RunLog, last_record, versions, write_json_atomic
 
 
@@ -127,11 +127,12 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
                    file=sys.stdout)
     # total_wall_s counts the wall-clock of every command the run took (wall_s restarts with each)
     wall_before = float(last_record(run_dir).get("total_wall_s", 0.0)) if resume else 0.0
-    last_eval, t_start = {}, time.perf_counter()
+    last_eval, t_start, short = {}, time.perf_counter(), {}
     try:
         while steps < cfg.loop.total_steps:
             t0 = time.perf_counter()
-            state, metrics = exp.trainer.chunk(state)
+            trainer = for_steps_left(exp.trainer, cfg.loop.total_steps - steps, cfg.loop.env_steps_per_iteration, short)
+            state, metrics = trainer.chunk(state)
             record = summarize(metrics)
             new_steps = int(state.env_steps)
             dt = time.perf_counter() - t0
@@ -230,7 +231,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="data parallel over this many local devices (envs and batch split, gradients averaged)")
     p.add_argument("--distributed", action="store_true",
                    help="several hosts: jax.distributed.initialize() first (coordinator and process ids from the "
-                        "cluster's environment); --devices then counts every host's devices")
+                        "cluster's environment, or the three flags below); --devices then counts every host's devices")
+    p.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="with --distributed outside a detected cluster: process 0's address")
+    p.add_argument("--num-processes", type=int, default=None, help="with --distributed: the number of processes")
+    p.add_argument("--process-id", type=int, default=None, help="with --distributed: this process's index")
     p.add_argument("--feature", default=None, help="HIDIO discriminator feature (default state_action)")
     p.add_argument("--k", type=int, default=None, help="HIDIO option length K (default 3)")
     p.add_argument("--shortsighted", default=None, help="HIDIO worker discount: hard or soft")
@@ -249,7 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.distributed:  # before any other jax call: it fixes the device list
-        jax.distributed.initialize()
+        jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    elif (args.coordinator, args.num_processes, args.process_id) != (None, None, None):
+        raise SystemExit("--coordinator, --num-processes and --process-id need --distributed")
     if args.steps is not None:
         args.steps = int(args.steps)
     from hidio_jax.checkpoint import CheckpointError

@@ -1,6 +1,7 @@
 """Shared, session-scoped compiled functions: MJX compiles slowly on 2 cores, so each env's rollout is compiled
 once and reused by every test that needs it."""
 
+import json
 import os
 import shutil
 import subprocess
@@ -32,33 +33,64 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(skip_slow)
 
 
-# The 4-host-device checks (tests/multidevice_check.py) run in their own process, since XLA fixes the device count
-# when it starts. They take about 5 minutes on 2 cores, mostly single-threaded compiles, so they start as soon as
-# collection ends and run beside the rest of the suite on the other core; tests/test_multidevice.py waits for them.
-MULTIDEVICE_ENV = {"XLA_FLAGS": "--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false"}
+# Checks that need processes of their own, since XLA fixes the device count when it starts: the 4-host-device
+# checks (tests/multidevice_check.py, about 5 minutes on 2 cores) and the two-process jax.distributed run
+# (tests/multihost_check.py, about 2). Mostly single-threaded compiles, they start as soon as collection ends and
+# run beside the rest of the suite; the tests of the module named for each take its JSON line through a `findings`
+# fixture (`background_findings`), and the checks start only where such a test was collected.
+BACKGROUND = {
+    "tests/test_multidevice.py": ("tests.multidevice_check",
+                                  "--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false"),
+    "tests/test_multihost.py": ("tests.multihost_check", "--xla_cpu_use_fusion_emitters=false"),
+}
 
 
-def start_multidevice_checks() -> tuple[subprocess.Popen, str]:
+def start_background(module: str, xla_flags: str) -> tuple[subprocess.Popen, str]:
     """The checks' process and its folder (their files; its stdout and stderr in files, not pipes, which would
     stall it once full while nobody reads them)."""
-    out = tempfile.mkdtemp(prefix="hidio_md_")
+    out = tempfile.mkdtemp(prefix="hidio_bg_")
     with open(os.path.join(out, "stdout"), "w") as so, open(os.path.join(out, "stderr"), "w") as se:
-        proc = subprocess.Popen([sys.executable, "-m", "tests.multidevice_check", out],
+        proc = subprocess.Popen([sys.executable, "-m", module, out],
                                 cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                env={**os.environ, **MULTIDEVICE_ENV}, stdout=so, stderr=se)
+                                env={**os.environ, "XLA_FLAGS": xla_flags}, stdout=so, stderr=se)
     return proc, out
 
 
+def _started(config) -> dict:
+    if not hasattr(config, "background"):
+        config.background = {}
+    return config.background
+
+
 def pytest_collection_finish(session):
-    if any(item.nodeid.startswith("tests/test_multidevice.py") and "findings" in getattr(item, "fixturenames", ())
-           for item in session.items):
-        session.config.multidevice = start_multidevice_checks()
+    for path, (module, flags) in BACKGROUND.items():
+        if any(item.nodeid.startswith(path) and "findings" in getattr(item, "fixturenames", ())
+               for item in session.items):
+            _started(session.config)[path] = start_background(module, flags)
+
+
+def background_findings(config, path: str, timeout_s: float = 1500) -> dict:
+    """The JSON line printed by the background checks of test module `path` (started now if collection did not)."""
+    started = _started(config)
+    if path not in started:
+        started[path] = start_background(*BACKGROUND[path])
+    proc, out = started[path]
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail(f"{BACKGROUND[path][0]} ran past {timeout_s:.0f} s")
+
+    def read(name):
+        with open(os.path.join(out, name)) as f:
+            return f.read()
+
+    assert proc.returncode == 0, read("stdout")[-3000:] + read("stderr")[-3000:]
+    return json.loads(read("stdout").strip().splitlines()[-1])
 
 
 def pytest_sessionfinish(session):
-    started = getattr(session.config, "multidevice", None)
-    if started is not None:
-        proc, out = started
+    for proc, out in _started(session.config).values():
         if proc.poll() is None:  # the session ended before a test waited for it (-x, a deselect, a crash)
             proc.kill()
         proc.wait()

@@ -5,37 +5,16 @@ rounding of the averaged gradient), the devices hold the same params and differe
 batched group of runs spread one per device trains as it does on one device.
 Also: bad device settings are refused before anything runs."""
 
-import json
-import os
-import subprocess
-
 import pytest
 
 from hidio_jax import config as config_lib
 from hidio_jax import parallel
-from tests.conftest import start_multidevice_checks
+from tests.conftest import background_findings
 
 
 @pytest.fixture(scope="module")
 def findings(request):
-    """The checks' JSON line: from the process conftest started after collection (running beside the other
-    tests), or started here when this module's tests were not collected with the fixture (pytest -k ...)."""
-    started = getattr(request.config, "multidevice", None)
-    if started is None:
-        started = request.config.multidevice = start_multidevice_checks()
-    proc, out = started
-    try:
-        proc.wait(timeout=1500)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        pytest.fail("the 4-device checks ran past 1500 s")
-
-    def read(name):
-        with open(os.path.join(out, name)) as f:
-            return f.read()
-
-    assert proc.returncode == 0, read("stdout")[-3000:] + read("stderr")[-3000:]
-    return json.loads(read("stdout").strip().splitlines()[-1])
+    return background_findings(request.config, "tests/test_multidevice.py")
 
 
 def test_same_global_batch_same_update_on_1_and_4_devices(findings):
