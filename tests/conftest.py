@@ -8,12 +8,21 @@ import subprocess
 import sys
 import tempfile
 
-import jax
-import pytest
+# A compilation cache for this session and the processes it starts (jax reads the variable when it is imported):
+# the same program built again by another Trainer, another test or another process (a resumed run, the background
+# checks' cut-and-resume runs) is loaded instead of compiled again. A fresh folder per session, removed at its end.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="hidio_jax_cache_")
+_CACHE = os.environ["JAX_COMPILATION_CACHE_DIR"]
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+jax.config.update("jax_compilation_cache_dir", _CACHE)  # in case a plugin imported jax before this file
 
 # envs_mjx sets MJX's CPU flag on import, for the jaxlib versions that have it. XLA reads the flag when jax first
 # creates a backend, so this import has to come before any computation, not before `import jax`.
-import envs_mjx  # noqa: F401
+import envs_mjx  # noqa: E402, F401
 
 
 def _has_gpu() -> bool:
@@ -95,3 +104,5 @@ def pytest_sessionfinish(session):
             proc.kill()
         proc.wait()
         shutil.rmtree(out, ignore_errors=True)
+    if os.path.basename(_CACHE).startswith("hidio_jax_cache_"):  # this session's own, not one given from outside
+        shutil.rmtree(_CACHE, ignore_errors=True)
