@@ -32,6 +32,7 @@ import numpy as np
 
 import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
 from experiments.curves import load_evals
+from hidio_jax import compile_cache
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
@@ -304,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    compile_cache.enable()
     try:
         if args.seeds < 1:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")

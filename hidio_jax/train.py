@@ -23,6 +23,7 @@ import time
 import jax
 
 import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
+from hidio_jax import compile_cache
 from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
@@ -257,6 +258,7 @@ def main(argv=None) -> int:
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     elif (args.coordinator, args.num_processes, args.process_id) != (None, None, None):
         raise SystemExit("--coordinator, --num-processes and --process-id need --distributed")
+    compile_cache.enable()
     if args.steps is not None:
         args.steps = int(args.steps)
     from hidio_jax.checkpoint import CheckpointError

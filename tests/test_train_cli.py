@@ -111,3 +111,15 @@ def test_a_short_run_takes_no_more_chunk_than_it_needs():
     assert config_lib.experiment_config("pusher", "sac", {"loop.total_steps": 4001}).loop.scan_iterations == 9
     assert config_lib.experiment_config("pusher", "sac", {"loop.total_steps": 4000, "loop.iterations_per_call": 3}
                                         ).loop.scan_iterations == 3
+
+
+def test_the_compilation_cache_folder_follows_the_environment():
+    from hidio_jax import compile_cache
+
+    assert compile_cache.resolve({}, None) == compile_cache.DEFAULT
+    assert compile_cache.resolve({"HIDIO_JAX_CACHE": "/x/cache"}, None) == "/x/cache"
+    assert compile_cache.resolve({"HIDIO_JAX_CACHE": "0"}, None) is None
+    assert compile_cache.resolve({"HIDIO_JAX_CACHE": ""}, None) is None
+    assert compile_cache.resolve({"JAX_COMPILATION_CACHE_DIR": "/y"}, None) is None  # jax's own, left alone
+    assert compile_cache.resolve({}, "/z") is None
+    assert compile_cache.enable() is None  # this session's cache (tests/conftest.py) is already set

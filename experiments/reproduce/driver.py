@@ -167,8 +167,10 @@ def main(task: str, argv=None) -> int:
     p.add_argument("--devices", type=int, default=1, help="spread each group's runs over this many local devices")
     p.add_argument("--summarize-only", action="store_true")
     args = p.parse_args(argv)
+    from hidio_jax import compile_cache
     from hidio_jax.train import parse_sets
 
+    compile_cache.enable()  # the next command of a reproduction loads its groups' programs
     try:
         methods = [m for m in args.methods.split(",") if m]
         bad = [m for m in methods if m not in METHODS]
