@@ -143,6 +143,10 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
                     ev = eval_summary(run_slice(evals, r), loop.eval_episodes)
                     record.update({f"eval_{k}": v for k, v in ev.items()})
                 log.write(record)
+            if evals is not None and bar is None:  # a log line per evaluation where no bar shows the progress
+                rates = [round(float(log.evals[-1]["eval_success_rate"]), 2) for log in logs if log.evals]
+                print(f"{new_steps} env steps per run, {(new_steps - steps) / dt:,.0f} env steps/s per run, "
+                      f"{wall:.0f}s; eval success {rates}", flush=True)
             if saver and (new_steps >= next_save or done or out_of_time):
                 saver.save(new_steps, state, cfgs[0], runs.agent.policy_params(state.agent),
                            ckpt.keeps_replay(loop, state.replay, stopping=out_of_time and not done),

@@ -1,5 +1,6 @@
 """The paper's Section 4 on one task: HIDIO (three features), SAC and SAC+ActRepeat, several seeds, at the paper's
-env-step budget, resumable across commands; then the curves and the reproduction table.
+env-step budget, resumable across commands; then the curves and the reproduction table. Every run takes the
+paper's settings at one GPU's scale (hidio_jax/config.py ONE_GPU: more envs, replay ratio 32), then --set.
 
 The runs of one algorithm (HIDIO's three features x seeds; SAC's seeds; SAC+ActRepeat's seeds) train as one
 program, vmapped (experiments/sweep.py `train_batched`), each logging to <out>/<algo>/runs/<method>_s<seed>,
@@ -45,11 +46,12 @@ PAPER = {"reacher": "HIDIO solves it; SAC, SAC+ActRepeat fail",
 
 
 def method_config(task: str, method: str, seed: int, steps: int, overrides: dict) -> config_lib.ExperimentConfig:
+    """The paper's config of `task` at one GPU's scale (config.ONE_GPU), the method's own settings, then `overrides`."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; valid: {list(METHODS)}")
     algo, own = METHODS[method]
-    return config_lib.experiment_config(task, algo, {**own, "loop.seed": seed, "loop.total_steps": steps,
-                                                     **overrides})
+    return config_lib.experiment_config(task, algo, {**config_lib.ONE_GPU[task], **own, "loop.seed": seed,
+                                                     "loop.total_steps": steps, **overrides})
 
 
 def run_name(method: str, seed: int) -> str:
@@ -141,6 +143,9 @@ def markdown(table: dict) -> str:
     lines = ["# Reproduction of the paper's Section 4", "",
              "Final deterministic evaluation at the paper's budget, mean +- std over the seeds that reached it",
              "(written by `python -m experiments.reproduce.<task>`; runs and curves in its --out directory).", "",
+             "Settings: the paper's (HIDIO.md section 7) at one GPU's scale, `hidio_jax/config.py` ONE_GPU: 256 envs",
+             "for Pusher and Reacher, 32 for GoalTask and KickBall, so a replay ratio of 32 (the reference's: 410 and",
+             "102).", "",
              "A method's seeds train batched with the other methods of its algorithm, so its wall-clock is the",
              "group's: the time to the budget of all of them at once.", "",
              "| task | method | success | seeds | env steps | wall-clock | card | the paper |",
