@@ -100,7 +100,8 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     for name, cfg in zip(names, cfgs, strict=True):
         d = os.path.join(out_dir, "runs", name)
         os.makedirs(d, exist_ok=True)
-        write_json_atomic(os.path.join(d, "config.json"), {**cfg.to_dict(), "config_hash": cfg.hash()})
+        write_json_atomic(os.path.join(d, "config.json"), {**cfg.to_dict(), "config_hash": cfg.hash(),
+                                                           "device": jax.devices()[0].device_kind})
         wall_before.append(float(last_record(d).get("total_wall_s", 0.0)) if resume else 0.0)
         logs.append(RunLog(d, tensorboard=False))
     print(f"{len(cfgs)} runs of {cfgs[0].algo} on {cfgs[0].env} in one program, {loop.total_steps} env steps each, "

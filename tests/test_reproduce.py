@@ -46,6 +46,8 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     r = table["reacher"]["sac"]
     finals = [m[-1]["eval_success_rate"] for m in rows]
     assert r["seeds"] == 2 and r["env_steps"] == 1200 and r["success_mean"] == pytest.approx(sum(finals) / 2)
+    assert r["target"] == driver.TARGET["reacher"] and r["card"] == "cpu"  # the device config.json recorded
+    assert json.load(open(os.path.join(runs[0], "config.json")))["device"] == "cpu"
     assert "| reacher | sac |" in open(os.path.join(res, "REPRODUCTION.md")).read()
     assert os.path.isfile(os.path.join(out, "curves.png"))
 
@@ -84,3 +86,20 @@ def test_runs_take_the_one_gpu_scale_and_set_wins():
         assert cfg.loop.num_envs == envs and cfg.replay_ratio == 32 and cfg.hidio.feature == "action"
         assert cfg.loop.replay_size == config_lib.PAPER[task]["loop.replay_size"] and cfg.loop.seed == 1
     assert driver.method_config("pusher", "sac", 0, 1000, {"loop.num_envs": 20}).loop.num_envs == 20
+
+
+def test_time_to_target_is_the_first_eval_whose_seed_mean_reaches_it(tmp_path):
+    runs = []
+    for i, (rates, walls) in enumerate((([0.5, 1.0, 1.0], [10, 20, 30]), ([0.9, 0.9, 0.8], [12, 22, 32]))):
+        d = tmp_path / f"r{i}"
+        d.mkdir()
+        with open(d / "metrics.jsonl", "w") as f:
+            f.write(json.dumps({"env_steps": 50, "wall_s": 5.0, "total_wall_s": 5.0}) + "\n")  # no eval: skipped
+            for k, (rate, wall) in enumerate(zip(rates, walls, strict=True)):
+                f.write(json.dumps({"env_steps": 100 * (k + 1), "eval_success_rate": rate, "eval_return_mean": 0.0,
+                                    "wall_s": wall, "total_wall_s": wall}) + "\n")
+        runs.append(str(d))
+    # seed means 0.7, 0.95, 0.9: reached at the second evaluation, not again counted at the third
+    assert driver.time_to_target(runs, 0.95) == {"env_steps_to_target": 200, "wall_clock_to_target_s": 21.0}
+    assert driver.time_to_target(runs, 0.7) == {"env_steps_to_target": 100, "wall_clock_to_target_s": 11.0}
+    assert driver.time_to_target(runs, 0.96) == {"env_steps_to_target": None, "wall_clock_to_target_s": None}

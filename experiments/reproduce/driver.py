@@ -39,6 +39,8 @@ METHODS = {
 }
 # The paper's env-step budgets (Section 4) and what it reports (Figure 4, read off the curves).
 BUDGET = {"reacher": 3_000_000, "pusher": 3_000_000, "goal_task": 5_000_000, "kick_ball": 5_000_000}
+# The success rates the project sets out to reach (issue #8: at or above the paper's figures, mean over seeds).
+TARGET = {"reacher": 0.95, "pusher": 0.95, "goal_task": 0.70, "kick_ball": 0.35}
 PAPER = {"reacher": "HIDIO solves it; SAC, SAC+ActRepeat fail",
          "pusher": "HIDIO (StateAction, Action, StateDiff) nearly 100%; SAC, SAC+ActRepeat fail",
          "goal_task": "HIDIO 60-80%; SAC, SAC+ActRepeat fail",
@@ -103,10 +105,19 @@ def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: 
     return unfinished
 
 
+def trained_on(run_dirs: list[str]) -> str | None:
+    """The device the runs' group trained on, from their config.json (experiments/sweep.py writes it)."""
+    for d in run_dirs:
+        path = os.path.join(d, "config.json")
+        if os.path.isfile(path) and json.load(open(path)).get("device"):
+            return json.load(open(path))["device"]
+    return None
+
+
 def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: int,
-              results_dir: str = RESULTS) -> dict:
-    """Curves of every method's seeds and this task's row of reproduction.json / REPRODUCTION.md."""
-    card = jax.devices()[0].device_kind
+              results_dir: str = RESULTS, card: str | None = None) -> dict:
+    """Curves of every method's seeds and this task's row of reproduction.json / REPRODUCTION.md. The card is
+    `card`, else the one the runs recorded, else this process's device."""
     row, per_method = {}, {}
     for method in methods:
         dirs = [run_dir(out, method, s) for s in seeds]
@@ -116,6 +127,7 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
             per_method[method] = [os.path.join(d, "metrics.jsonl") for d in (done or started)]
         if not done:
             continue
+        on = card or trained_on(done) or jax.devices()[0].device_kind
         finals = [curves.load_evals(os.path.join(d, "metrics.jsonl"))[-1] for d in done]
         success = [f["eval_success_rate"] for f in finals]
         mean = sum(success) / len(success)
@@ -123,7 +135,8 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
                        "success_std": (sum((x - mean) ** 2 for x in success) / len(success)) ** 0.5,
                        "seeds": len(done), "env_steps": int(min(f["env_steps"] for f in finals)),
                        "wall_clock_s": sum(progress(d)[1] for d in done) / len(done),
-                       "eval_episodes": int(finals[0].get("eval_episodes", 0)), "card": card}
+                       "eval_episodes": int(finals[0].get("eval_episodes", 0)), "card": on,
+                       "target": TARGET[task], **time_to_target(done, TARGET[task])}
     if per_method:
         c = {m: curves.method_curve(p) for m, p in per_method.items()}
         curves.plot(c, os.path.join(out, "curves.png"), f"{task}: mean and std over seeds")
@@ -139,6 +152,18 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
     return row
 
 
+def time_to_target(run_dirs: list[str], target: float) -> dict:
+    """The first evaluation at which the mean success over these runs reached `target`: its env steps and the
+    runs' mean training wall-clock then (None, None: never)."""
+    c = curves.method_curve([os.path.join(d, "metrics.jsonl") for d in run_dirs])
+    hit = next((s for s, m in zip(c["env_steps"], c["eval_success_rate"]["mean"], strict=True) if m >= target), None)
+    if hit is None:
+        return {"env_steps_to_target": None, "wall_clock_to_target_s": None}
+    walls = [next(float(r.get("total_wall_s", r["wall_s"])) for r in reversed(read_metrics(d)) if r["env_steps"] == hit)
+             for d in run_dirs]
+    return {"env_steps_to_target": int(hit), "wall_clock_to_target_s": sum(walls) / len(walls)}
+
+
 def markdown(table: dict) -> str:
     lines = ["# Reproduction of the paper's Section 4", "",
              "Final deterministic evaluation at the paper's budget, mean +- std over the seeds that reached it",
@@ -148,12 +173,17 @@ def markdown(table: dict) -> str:
              "102).", "",
              "A method's seeds train batched with the other methods of its algorithm, so its wall-clock is the",
              "group's: the time to the budget of all of them at once.", "",
-             "| task | method | success | seeds | env steps | wall-clock | card | the paper |",
-             "|---|---|---|---|---|---|---|---|"]
+             "Target: the mean success over seeds the project sets out to reach (the paper's figure); 'reached' is the",
+             "first evaluation where it did, in env steps and the group's training wall-clock (compile included).", "",
+             "| task | method | success | seeds | env steps | wall-clock | target | reached | card | the paper |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for task, methods in table.items():
         for method, r in methods.items():
+            hit = r.get("env_steps_to_target")
+            reached = "no" if hit is None else f"{hit / 1e6:.2f}M, {r['wall_clock_to_target_s'] / 60:.1f} min"
             lines.append(f"| {task} | {method} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | {r['seeds']} | "
-                         f"{r['env_steps'] / 1e6:.2f}M | {r['wall_clock_s'] / 60:.1f} min | {r['card']} | "
+                         f"{r['env_steps'] / 1e6:.2f}M | {r['wall_clock_s'] / 60:.1f} min | "
+                         f"{r.get('target', TARGET.get(task, 0)):.2f} | {reached} | {r['card']} | "
                          f"{PAPER.get(task, '')} |")
     return "\n".join(lines) + "\n"
 
@@ -171,6 +201,7 @@ def main(task: str, argv=None) -> int:
     p.add_argument("--results", default=RESULTS, help="where reproduction.json and REPRODUCTION.md go")
     p.add_argument("--devices", type=int, default=1, help="spread each group's runs over this many local devices")
     p.add_argument("--summarize-only", action="store_true")
+    p.add_argument("--card", default=None, help="the card the runs trained on, for runs that did not record it")
     args = p.parse_args(argv)
     from hidio_jax import compile_cache
     from hidio_jax.train import parse_sets
@@ -199,7 +230,7 @@ def main(task: str, argv=None) -> int:
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    row = summarize(task, methods, seeds, args.out, steps, args.results)
+    row = summarize(task, methods, seeds, args.out, steps, args.results, args.card)
     for method, r in row.items():
         print(f"{task} {method:20s} success {r['success_mean']:.3f} +- {r['success_std']:.3f} over {r['seeds']} "
               f"seeds at {r['env_steps']} env steps, {r['wall_clock_s']:.0f}s per run")
