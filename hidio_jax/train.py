@@ -253,11 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.distributed:  # before any other jax call: it fixes the device list
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     elif (args.coordinator, args.num_processes, args.process_id) != (None, None, None):
-        raise SystemExit("--coordinator, --num-processes and --process-id need --distributed")
+        parser.error("--coordinator, --num-processes and --process-id need --distributed")  # exits 2, as bad input
     compile_cache.enable()
     if args.steps is not None:
         args.steps = int(args.steps)

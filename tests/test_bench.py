@@ -102,3 +102,19 @@ ENTRY %main () -> () {
 }
 """
     assert body_kernels(hlo) == (2 + 2 + 1 + 1, 1)
+
+
+def test_results_name_the_commit_they_measured(monkeypatch):
+    import subprocess
+
+    from experiments.bench import common
+
+    monkeypatch.setenv("HIDIO_JAX_COMMIT", "abc1234")  # a GPU machine's copy has no git: the command names it
+    assert common.stamp()["commit"] == "abc1234"
+    monkeypatch.delenv("HIDIO_JAX_COMMIT")
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=common.RESULTS).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout: the commit comes from $HIDIO_JAX_COMMIT alone")
+    assert common.commit() in (head, head + "+")

@@ -68,6 +68,9 @@ def test_action_repeat_holds_sums_and_stops_at_the_episode_end():
 def test_train_cli_bad_value_exits_2_with_message(capsys):
     assert train.main(["--env", "pusher", "--algo", "sac", "--set", "loop.num_envs=0"]) == 2
     assert "num_envs must be > 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # cluster flags without --distributed: refused as bad input, before jax
+        train.main(["--env", "pusher", "--process-id", "1"])
+    assert e.value.code == 2 and "need --distributed" in capsys.readouterr().err
 
 
 def test_run_log_writes_jsonl_tensorboard_and_the_curve(tmp_path):

@@ -36,4 +36,23 @@ def write_json(name: str, payload: dict, out_dir: str | None = None) -> str:
 
 def stamp() -> dict:
     return {"date": datetime.date.today().isoformat(), "jax": jax.__version__, "device": device_name(),
-            "xla_flags": os.environ.get("XLA_FLAGS", "")}
+            "xla_flags": os.environ.get("XLA_FLAGS", ""), "commit": commit()}
+
+
+def commit() -> str | None:
+    """The checkout's commit (with '+' if it has changes), so a figure names the code it measured; where there is
+    no git (the GPU machine gets a copy of the tree without it), $HIDIO_JAX_COMMIT, set in the command."""
+    import subprocess
+
+    if os.environ.get("HIDIO_JAX_COMMIT"):
+        return os.environ["HIDIO_JAX_COMMIT"]
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    try:
+        head = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None  # no git, or not a checkout (the GPU machine's copy has none)
+    return head + ("+" if dirty else "")
