@@ -134,7 +134,7 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
             if next_eval is not None and (new_steps >= next_eval or done):
                 evals = jax.device_get(runs.evaluate(state.agent, runs.eval_keys(new_steps)))
                 next_eval = (new_steps // every + 1) * every
-            t_eval = time.perf_counter() - t_eval
+            t_eval, rates = time.perf_counter() - t_eval, []
             metrics = jax.device_get(metrics)  # once per chunk, then sliced on the host
             wall = time.perf_counter() - t_start
             for r, log in enumerate(logs):
@@ -144,9 +144,9 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
                 if evals is not None:
                     ev = eval_summary(run_slice(evals, r), loop.eval_episodes)
                     record.update({f"eval_{k}": v for k, v in ev.items()})
+                    rates.append(round(float(ev["success_rate"]), 2))
                 log.write(record)
             if evals is not None and bar is None:  # a log line per evaluation where no bar shows the progress
-                rates = [round(float(log.evals[-1]["eval_success_rate"]), 2) for log in logs if log.evals]
                 print(f"{new_steps} env steps per run, {(new_steps - steps) / dt:,.0f} env steps/s per run, "
                       f"{wall:.0f}s (this chunk {dt:.1f}s, its eval {t_eval:.1f}s); eval success {rates}", flush=True)
             if saver and (new_steps >= next_save or done or out_of_time):

@@ -109,8 +109,9 @@ def trained_on(run_dirs: list[str]) -> str | None:
     """The device the runs' group trained on, from their config.json (experiments/sweep.py writes it)."""
     for d in run_dirs:
         path = os.path.join(d, "config.json")
-        if os.path.isfile(path) and json.load(open(path)).get("device"):
-            return json.load(open(path))["device"]
+        device = json.load(open(path)).get("device") if os.path.isfile(path) else None
+        if device:
+            return device
     return None
 
 
