@@ -12,6 +12,7 @@ sanitising and the NaN guard.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 from collections.abc import Mapping
@@ -22,6 +23,8 @@ import jax.numpy as jnp
 import mujoco
 from brax.envs.base import Env, State
 from mujoco import mjx
+
+from envs_mjx.fixed_solver import fixed_iterations
 
 ASSETS = os.path.join(os.path.dirname(__file__), "assets")
 
@@ -47,6 +50,9 @@ class TaskConfig:
     iterations: int = 2
     ls_iterations: int = 4
     eulerdamp: bool = False
+    # The solver's `iterations` as a scan instead of mjx's while loop: the same result, no host sync per solver
+    # iteration on a GPU (envs_mjx/fixed_solver.py). False restores mjx's own loop.
+    fixed_solver_loop: bool = True
 
     def validate(self) -> None:
         if self.episode_length < 1:
@@ -146,7 +152,8 @@ class MjxEnv(Env):
     def reset(self, rng: jax.Array) -> State:
         qpos, qvel, mocap_pos, info = self._reset_task(rng)
         data = self._init_data.replace(qpos=qpos, qvel=qvel, mocap_pos=mocap_pos)
-        data = mjx.forward(self.mjx_model, data)
+        with self._solver_loop():
+            data = mjx.forward(self.mjx_model, data)
         obs = self._observe(data, info)
         zero = jnp.zeros((), jnp.float32)
         metrics = {name: zero for name in ("success", "nonfinite_action", "nonfinite_physics", *self.task_metrics)}
@@ -178,7 +185,13 @@ class MjxEnv(Env):
     # --- shared machinery -------------------------------------------------------------------------------------
     def _physics(self, data: mjx.Data, ctrl: jax.Array) -> mjx.Data:
         data = data.replace(ctrl=ctrl)
-        return jax.lax.fori_loop(0, self.config.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data)
+        with self._solver_loop():
+            return jax.lax.fori_loop(0, self.config.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data)
+
+    def _solver_loop(self):
+        if self.config.fixed_solver_loop:
+            return fixed_iterations(self.config.iterations)
+        return contextlib.nullcontext()
 
     def _ctrl(self, action: jax.Array) -> jax.Array:
         return action

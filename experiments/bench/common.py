@@ -56,3 +56,24 @@ def commit() -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None  # no git, or not a checkout (the GPU machine's copy has none)
     return head + ("+" if dirty else "")
+
+
+def count_primitives(closed_jaxpr, name: str) -> int:
+    """How many equations of primitive `name` a traced program holds, inside loops, branches and calls too. With
+    `while` (a data-dependent loop: scans are `scan`) and `cond` (an unbatched branch: a batched one becomes a
+    select) it counts the points where a GPU copies a predicate to the host and waits."""
+    from jax.extend import core as jcore
+
+    def walk(jaxpr) -> int:
+        n = 0
+        for eqn in jaxpr.eqns:
+            n += eqn.primitive.name == name
+            for param in eqn.params.values():
+                for sub in param if isinstance(param, (list, tuple)) else (param,):
+                    if isinstance(sub, jcore.ClosedJaxpr):
+                        n += walk(sub.jaxpr)
+                    elif isinstance(sub, jcore.Jaxpr):
+                        n += walk(sub)
+        return n
+
+    return walk(closed_jaxpr.jaxpr)

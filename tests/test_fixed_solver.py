@@ -1,0 +1,46 @@
+"""MJX's solver loop as a scan (envs_mjx/fixed_solver.py): no data-dependent loop left in any task's step, and the
+same physics as mjx's own while loop."""
+
+import jax
+import numpy as np
+import pytest
+
+import envs_mjx
+from experiments.bench.common import count_primitives
+
+
+def batch_rollout(env, steps: int = 12, n: int = 4):
+    def run(key):
+        k_reset, k_act = jax.random.split(key)
+        state = jax.vmap(env.reset)(jax.random.split(k_reset, n))
+        actions = jax.random.uniform(k_act, (steps, n, env.action_size), minval=-1.0, maxval=1.0)
+        step = jax.vmap(env.step)
+
+        def body(s, a):
+            s = step(s, a)
+            return s, s.pipeline_state.qpos
+
+        return jax.lax.scan(body, state, actions)[1]
+
+    return run
+
+
+@pytest.mark.parametrize("name", ["reacher", "pusher", "goal_task", "kick_ball"])
+def test_no_while_loop_is_left_in_reset_or_step(name):
+    key = jax.random.PRNGKey(0)
+    fixed = jax.make_jaxpr(batch_rollout(envs_mjx.make(name)))(key)
+    assert count_primitives(fixed, "while") == 0
+    assert count_primitives(fixed, "scan") > 0
+    # The count sees mjx's own loop where it is left in: the check can fail.
+    own = jax.make_jaxpr(batch_rollout(envs_mjx.make(name, fixed_solver_loop=False)))(key)
+    assert count_primitives(own, "while") == 2  # one in reset's forward, one in the substep's solve
+
+
+def test_the_fixed_loop_gives_mjx_own_physics():
+    # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do.
+    key = jax.random.PRNGKey(7)
+    fixed = jax.jit(batch_rollout(envs_mjx.make("goal_task")))(key)
+    own = jax.jit(batch_rollout(envs_mjx.make("goal_task", fixed_solver_loop=False)))(key)
+    assert np.all(np.isfinite(fixed))
+    assert np.abs(np.asarray(fixed[-1]) - np.asarray(fixed[0])).max() > 0.05  # the robots moved
+    np.testing.assert_allclose(np.asarray(fixed), np.asarray(own), rtol=0, atol=1e-5)
