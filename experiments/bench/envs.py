@@ -1,10 +1,12 @@
 """Env throughput: env steps/s of each task through AutoResetBatchEnv, jit(scan(step)) with random actions.
 
-    python -m experiments.bench.envs [--tasks reacher,pusher] [--batches 1,256,4096] [--steps 200]
+    python -m experiments.bench.envs [--tasks reacher,pusher] [--batches 1,256,4096] [--steps 200] [--solver-loops]
 
 CPU default batches 1, 256, 4096; GPU 4096, 16384, 65536. Writes experiments/results/envs_{cpu,gpu}.json
 ({"card": ..., "<task>": {"<batch>": env_steps_per_s}}) and envs_{cpu,gpu}_detail.json (compile times,
-physics steps/s, settings), then prints a table.
+physics steps/s, settings), then prints a table. `--solver-loops` also times each task and batch with mjx's own
+solver while loop (`fixed_solver_loop=False`; envs_mjx/fixed_solver.py) in the same command: the detail JSON gets
+its figures and the ratio fixed / while.
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ import envs_mjx
 from experiments.bench.common import RESULTS, device_name, on_gpu, stamp, write_json
 
 
-def measure(name: str, batch: int, steps: int) -> dict:
-    env = envs_mjx.make(name)
+def measure(name: str, batch: int, steps: int, **env_overrides) -> dict:
+    env = envs_mjx.make(name, **env_overrides)
     benv = envs_mjx.AutoResetBatchEnv(env, batch)
 
     def roll(state, key):
@@ -74,6 +76,8 @@ def main(argv=None):
     p.add_argument("--tasks", default=",".join(envs_mjx.NAMES))
     p.add_argument("--batches", default=None, help="comma-separated; default by platform")
     p.add_argument("--steps", type=int, default=200, help="env steps per measured call (2 arm episodes)")
+    p.add_argument("--solver-loops", action="store_true",
+                   help="also time mjx's own solver while loop, for the ratio fixed / while")
     p.add_argument("--merge", action="store_true",
                    help="update the committed results JSON with these tasks/batches, not replace it")
     args = p.parse_args(argv)
@@ -94,11 +98,16 @@ def main(argv=None):
         detail["results"].setdefault(task, {})
         for b in batches:
             r = measure(task, b, args.steps)
+            ratio = ""
+            if args.solver_loops:
+                r["while_solver_loop"] = own = measure(task, b, args.steps, fixed_solver_loop=False)
+                r["fixed_over_while"] = r["env_steps_per_s"] / own["env_steps_per_s"]
+                ratio = f"  mjx's while loop {own['env_steps_per_s']:12,.0f} ({r['fixed_over_while']:.3f}x)"
             headline[task][str(b)] = round(r["env_steps_per_s"])
             detail["results"][task][str(b)] = r
             rows.append((task, b, r["env_steps_per_s"], r["physics_steps_per_s"], r["compile_s"]))
-            print(f"{task:10s} batch {b:6d}: {r['env_steps_per_s']:12,.0f} env steps/s  compile {r['compile_s']:.1f}s",
-                  flush=True)
+            print(f"{task:10s} batch {b:6d}: {r['env_steps_per_s']:12,.0f} env steps/s  compile {r['compile_s']:.1f}s"
+                  f"{ratio}", flush=True)
             # Written after every measurement, so a run cut short still leaves what it measured.
             write_json(f"envs_{tag}.json", headline)
             write_json(f"envs_{tag}_detail.json", detail)
