@@ -50,9 +50,11 @@ class TaskConfig:
     iterations: int = 2
     ls_iterations: int = 4
     eulerdamp: bool = False
-    # The solver's `iterations` as a scan instead of mjx's while loop: the same result, no host sync per solver
-    # iteration on a GPU (envs_mjx/fixed_solver.py). False restores mjx's own loop.
-    fixed_solver_loop: bool = True
+    # The solver's `iterations` as a scan instead of mjx's while loop (envs_mjx/fixed_solver.py): the same result
+    # and no host sync per solver iteration on a GPU, but every iteration runs even when all envs have converged.
+    # Off by default: on 2 CPU cores at 256 envs it ran GoalTask at 0.72x and KickBall at 0.67x (BENCHMARKS.md);
+    # its GPU effect is not measured yet (experiments/bench/envs.py --solver-loops).
+    fixed_solver_loop: bool = False
 
     def validate(self) -> None:
         if self.episode_length < 1:

@@ -1,5 +1,5 @@
-"""MJX's solver loop as a scan (envs_mjx/fixed_solver.py): no data-dependent loop left in any task's step, and the
-same physics as mjx's own while loop."""
+"""MJX's solver loop as a scan (envs_mjx/fixed_solver.py, `fixed_solver_loop=True`): no data-dependent loop left
+in any task's step or in a training chunk, and the same physics as mjx's own while loop."""
 
 import jax
 import numpy as np
@@ -7,6 +7,8 @@ import pytest
 
 import envs_mjx
 from experiments.bench.common import count_primitives
+from hidio_jax import config as config_lib
+from hidio_jax.experiment import build
 
 
 def batch_rollout(env, steps: int = 12, n: int = 4):
@@ -28,19 +30,34 @@ def batch_rollout(env, steps: int = 12, n: int = 4):
 @pytest.mark.parametrize("name", ["reacher", "pusher", "goal_task", "kick_ball"])
 def test_no_while_loop_is_left_in_reset_or_step(name):
     key = jax.random.PRNGKey(0)
-    fixed = jax.make_jaxpr(batch_rollout(envs_mjx.make(name)))(key)
+    fixed = jax.make_jaxpr(batch_rollout(envs_mjx.make(name, fixed_solver_loop=True)))(key)
     assert count_primitives(fixed, "while") == 0
     assert count_primitives(fixed, "scan") > 0
     # The count sees mjx's own loop where it is left in: the check can fail.
-    own = jax.make_jaxpr(batch_rollout(envs_mjx.make(name, fixed_solver_loop=False)))(key)
+    own = jax.make_jaxpr(batch_rollout(envs_mjx.make(name)))(key)
     assert count_primitives(own, "while") == 2  # one in reset's forward, one in the substep's solve
 
 
 def test_the_fixed_loop_gives_mjx_own_physics():
     # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do.
     key = jax.random.PRNGKey(7)
-    fixed = jax.jit(batch_rollout(envs_mjx.make("goal_task")))(key)
-    own = jax.jit(batch_rollout(envs_mjx.make("goal_task", fixed_solver_loop=False)))(key)
+    fixed = jax.jit(batch_rollout(envs_mjx.make("goal_task", fixed_solver_loop=True)))(key)
+    own = jax.jit(batch_rollout(envs_mjx.make("goal_task")))(key)
     assert np.all(np.isfinite(fixed))
     assert np.abs(np.asarray(fixed[-1]) - np.asarray(fixed[0])).max() > 0.05  # the robots moved
     np.testing.assert_allclose(np.asarray(fixed), np.asarray(own), rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("algo", ["sac", "sac_actrepeat", "hidio"])
+def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(algo):
+    # On a GPU, XLA copies the predicate of a data-dependent while loop (every iteration) or of an unbatched
+    # conditional to the host and waits. With the solver loop as a scan and the updates selecting instead of
+    # branching (sac.update_if), what is left is the autoreset's skip of reset work on steps where no env
+    # finished, one conditional per env step (envs_mjx/wrappers.py). Traced only, from the state's shapes.
+    small = {"loop.num_envs": 4, "loop.rollout_length": 3, "loop.updates_per_iteration": 2,
+             "loop.iterations_per_call": 2, "loop.replay_size": 1024, "sac.batch_size": 8}
+    for fixed, whiles in ((True, 0), (False, 2)):  # mjx's own loop: in the step, and in the reset under the cond
+        cfg = config_lib.experiment_config("reacher", algo, small, env_overrides={"fixed_solver_loop": fixed})
+        trainer = build(cfg).trainer
+        jaxpr = jax.make_jaxpr(trainer._chunk)(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
+        assert (count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")) == (whiles, 1)

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from experiments import option_pictures
-from experiments.bench.common import count_primitives
 from hidio_jax import checkpoint as ckpt
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
@@ -75,12 +74,3 @@ def test_held_options_are_recognised_on_fresh_rollouts_and_pictured(trained, tmp
     out = tmp_path / "options.png"
     option_pictures.plot(result, str(out))
     assert out.stat().st_size > 5000
-
-
-def test_the_hidio_chunk_waits_on_the_host_only_at_the_autoreset(trained):
-    # As SAC's chunk (tests/test_sac_learning.py): the scheduler's option switches and its warm-up select, so the
-    # autoreset's conditional is the only point where a GPU waits on the host.
-    exp, state, _, _ = trained
-    jaxpr = jax.make_jaxpr(exp.trainer._chunk)(state)
-    assert count_primitives(jaxpr, "while") == 0
-    assert count_primitives(jaxpr, "cond") == 1

@@ -7,7 +7,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from experiments.bench.common import count_primitives
 from hidio_jax import config as config_lib
 from hidio_jax.experiment import build
 from hidio_jax.loop import TRACE_COUNTS
@@ -64,14 +63,3 @@ def test_replay_holds_what_the_loop_collected(experiment):
     assert np.all(same[~boundary]) and not np.any(same[boundary])
     assert not np.any(data["termination"][:collected])
     assert jnp.all(jnp.isfinite(state.replay.data["obs"]))
-
-
-def test_the_training_chunk_waits_on_the_host_only_at_the_autoreset(experiment):
-    # On a GPU, XLA copies the predicate of a data-dependent while loop (every iteration) or of an unbatched
-    # conditional to the host and waits. MJX's solver loop runs as a scan (envs_mjx/fixed_solver.py); the updates
-    # select instead of branching (sac.update_if); what is left is the autoreset's skip of reset work on steps
-    # where no env finished, one conditional per env step (envs_mjx/wrappers.py).
-    exp = experiment
-    jaxpr = jax.make_jaxpr(exp.trainer._chunk)(exp.trainer.init(jax.random.PRNGKey(0)))
-    assert count_primitives(jaxpr, "while") == 0
-    assert count_primitives(jaxpr, "cond") == 1

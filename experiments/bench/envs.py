@@ -4,9 +4,9 @@
 
 CPU default batches 1, 256, 4096; GPU 4096, 16384, 65536. Writes experiments/results/envs_{cpu,gpu}.json
 ({"card": ..., "<task>": {"<batch>": env_steps_per_s}}) and envs_{cpu,gpu}_detail.json (compile times,
-physics steps/s, settings), then prints a table. `--solver-loops` also times each task and batch with mjx's own
-solver while loop (`fixed_solver_loop=False`; envs_mjx/fixed_solver.py) in the same command: the detail JSON gets
-its figures and the ratio fixed / while.
+physics steps/s, settings), then prints a table. `--solver-loops` also times each task and batch with the solver
+loop as a scan (`fixed_solver_loop=True`; envs_mjx/fixed_solver.py) in the same command: the detail JSON gets its
+figures and the ratio scan / mjx's while loop.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def main(argv=None):
     p.add_argument("--batches", default=None, help="comma-separated; default by platform")
     p.add_argument("--steps", type=int, default=200, help="env steps per measured call (2 arm episodes)")
     p.add_argument("--solver-loops", action="store_true",
-                   help="also time mjx's own solver while loop, for the ratio fixed / while")
+                   help="also time the solver loop as a scan, for the ratio scan / mjx's while loop")
     p.add_argument("--merge", action="store_true",
                    help="update the committed results JSON with these tasks/batches, not replace it")
     args = p.parse_args(argv)
@@ -100,9 +100,9 @@ def main(argv=None):
             r = measure(task, b, args.steps)
             ratio = ""
             if args.solver_loops:
-                r["while_solver_loop"] = own = measure(task, b, args.steps, fixed_solver_loop=False)
-                r["fixed_over_while"] = r["env_steps_per_s"] / own["env_steps_per_s"]
-                ratio = f"  mjx's while loop {own['env_steps_per_s']:12,.0f} ({r['fixed_over_while']:.3f}x)"
+                r["scan_solver_loop"] = scan = measure(task, b, args.steps, fixed_solver_loop=True)
+                r["scan_over_while"] = scan["env_steps_per_s"] / r["env_steps_per_s"]
+                ratio = f"  solver loop as a scan {scan['env_steps_per_s']:12,.0f} ({r['scan_over_while']:.3f}x)"
             headline[task][str(b)] = round(r["env_steps_per_s"])
             detail["results"][task][str(b)] = r
             rows.append((task, b, r["env_steps_per_s"], r["physics_steps_per_s"], r["compile_s"]))
