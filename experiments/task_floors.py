@@ -20,12 +20,12 @@ import jax.numpy as jnp
 import envs_mjx
 from envs_mjx.scripted import POLICIES
 from experiments.bench.common import stamp, write_json
-from hidio_jax.evaluate import binomial_ci
+from hidio_jax.evaluate import binomial_ci, first_episodes
 
 POLICY_NAMES = ("random", "zero", "scripted")
 
 
-def first_episodes(name: str, policy: str, episodes: int, key: jax.Array) -> dict:
+def score(name: str, policy: str, episodes: int, key: jax.Array) -> dict:
     """Success, length and return of the first episode of `episodes` slots under `policy`."""
     if policy not in POLICY_NAMES:
         raise ValueError(f"unknown policy {policy!r}; valid: {list(POLICY_NAMES)}")
@@ -33,29 +33,15 @@ def first_episodes(name: str, policy: str, episodes: int, key: jax.Array) -> dic
     benv = envs_mjx.AutoResetBatchEnv(env, episodes)
     scripted = POLICIES[name]
 
+    def act(s, carry, k):
+        if policy == "random":
+            return jax.random.uniform(k, (episodes, env.action_size), minval=-1.0, maxval=1.0), carry
+        if policy == "zero":
+            return jnp.zeros((episodes, env.action_size), jnp.float32), carry
+        return jax.vmap(lambda st: scripted(env, st))(s), carry
+
     def run(key):
-        k_reset, k_act = jax.random.split(key)
-        state = benv.reset(k_reset)
-        zeros = jnp.zeros(episodes, jnp.float32)
-
-        def body(c, k):
-            s, seen, succ, length, ret = c
-            if policy == "random":
-                action = jax.random.uniform(k, (episodes, env.action_size), minval=-1.0, maxval=1.0)
-            elif policy == "zero":
-                action = jnp.zeros((episodes, env.action_size), jnp.float32)
-            else:
-                action = jax.vmap(lambda st: scripted(env, st))(s)
-            nxt = benv.step(s, action)
-            first = (nxt.done > 0) & ~seen
-            succ = jnp.where(first, nxt.info["final_success"], succ)
-            length = jnp.where(first, nxt.info["final_length"].astype(jnp.float32), length)
-            ret = jnp.where(first, nxt.info["final_return"], ret)
-            return (nxt, seen | first, succ, length, ret), None
-
-        init = (state, jnp.zeros(episodes, bool), zeros, zeros, zeros)
-        (_, seen, succ, length, ret), _ = jax.lax.scan(body, init, jax.random.split(k_act, env.episode_length))
-        return seen, succ, length, ret
+        return first_episodes(benv, act, lambda carry, *_: carry, None, key, env.episode_length)
 
     seen, succ, length, ret = jax.device_get(jax.jit(run)(key))
     n_success = float(succ.sum())
@@ -79,7 +65,7 @@ def main(argv=None):
     for task in tasks:
         out["results"][task] = {}
         for i, policy in enumerate(POLICY_NAMES):
-            r = first_episodes(task, policy, args.episodes, jax.random.PRNGKey(1000 * args.seed + i))
+            r = score(task, policy, args.episodes, jax.random.PRNGKey(1000 * args.seed + i))
             out["results"][task][policy] = r
             print(f"{task:10s} {policy:9s} success {r['success_rate']:.3f}", flush=True)
     path = write_json("task_floors.json", out)

@@ -26,29 +26,42 @@ def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat
     steps = math.ceil(env.episode_length / action_repeat)
 
     def evaluate(agent_state, key):
-        k_reset, k_act = jax.random.split(key)
-        state = benv.reset(k_reset)
-        carry = agent.init_carry(num_episodes)
-        zeros = jnp.zeros(num_episodes, jnp.float32)
+        def act(s, carry, k):
+            return agent.act(agent_state, carry, s.obs, k, False, deterministic=True)
 
-        def body(c, k):
-            s, carry, seen, ret, succ, length = c
-            action, carry = agent.act(agent_state, carry, s.obs, k, False, deterministic=True)
-            nxt = benv.step(s, action)
-            carry, _ = agent.observe(agent_state, carry, s.obs, action, nxt)
-            first = (nxt.done > 0) & ~seen
-            ret = jnp.where(first, nxt.info["final_return"], ret)
-            succ = jnp.where(first, nxt.info["final_success"], succ)
-            length = jnp.where(first, nxt.info["final_length"].astype(jnp.float32), length)
-            return (nxt, carry, seen | first, ret, succ, length), None
+        def observe(carry, s, action, nxt):
+            return agent.observe(agent_state, carry, s.obs, action, nxt)[0]
 
-        init = (state, carry, jnp.zeros(num_episodes, bool), zeros, zeros, zeros)
-        (_, _, seen, ret, succ, length), _ = jax.lax.scan(body, init, jax.random.split(k_act, steps))
+        seen, succ, length, ret = first_episodes(benv, act, observe, agent.init_carry(num_episodes), key, steps)
         return {"success_rate": jnp.mean(succ), "return_mean": jnp.mean(ret), "return_std": jnp.std(ret),
                 "episode_length": jnp.mean(length), "finished": jnp.mean(seen.astype(jnp.float32)),
                 "success": succ, "returns": ret}
 
     return jax.jit(evaluate) if jit else evaluate
+
+
+def first_episodes(benv, act, observe, carry, key: jax.Array, steps: int):
+    """(finished, success, length, return) of the first episode of each slot of `benv` over `steps` steps.
+    `act(state, carry, key) -> (action, carry)` picks the actions, `observe(carry, state, action, next) -> carry`
+    follows them; success is `final_success` on the step the slot's first episode ended."""
+    k_reset, k_act = jax.random.split(key)
+    state = benv.reset(k_reset)
+    zeros = jnp.zeros(benv.num_envs, jnp.float32)
+
+    def body(c, k):
+        s, carry, seen, ret, succ, length = c
+        action, carry = act(s, carry, k)
+        nxt = benv.step(s, action)
+        carry = observe(carry, s, action, nxt)
+        first = (nxt.done > 0) & ~seen
+        ret = jnp.where(first, nxt.info["final_return"], ret)
+        succ = jnp.where(first, nxt.info["final_success"], succ)
+        length = jnp.where(first, nxt.info["final_length"].astype(jnp.float32), length)
+        return (nxt, carry, seen | first, ret, succ, length), None
+
+    init = (state, carry, jnp.zeros(benv.num_envs, bool), zeros, zeros, zeros)
+    (_, _, seen, ret, succ, length), _ = jax.lax.scan(body, init, jax.random.split(k_act, steps))
+    return seen, succ, length, ret
 
 
 def eval_key(seed: int, env_steps: int) -> jax.Array:

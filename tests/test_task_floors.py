@@ -9,11 +9,11 @@ from experiments import task_floors
 def test_a_robot_that_stands_still_never_reaches_the_goal():
     # GoalTask places the goal at least 0.5 m from the robot, the success radius: standing still cannot succeed,
     # and with no failure either, every slot's first episode runs to the time limit.
-    r = task_floors.first_episodes("goal_task", "zero", 4, jax.random.PRNGKey(0))
+    r = task_floors.score("goal_task", "zero", 4, jax.random.PRNGKey(0))
     assert r["finished"] == 1.0 and r["success_rate"] == 0.0
     assert r["episode_length_mean"] == 100.0 and r["steps_to_success_mean"] is None
 
 
 def test_unknown_policy_is_refused():
     with pytest.raises(ValueError, match=r"unknown policy 'greedy'; valid: \['random', 'zero', 'scripted'\]"):
-        task_floors.first_episodes("goal_task", "greedy", 4, jax.random.PRNGKey(0))
+        task_floors.score("goal_task", "greedy", 4, jax.random.PRNGKey(0))
