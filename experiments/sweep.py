@@ -319,9 +319,7 @@ def main(argv=None) -> int:
             raise ValueError(f"--devices must be >= 1, got {args.devices}")
         env_overrides = None
         if args.env_set:
-            from hidio_jax.train import _typed_env_overrides
-
-            env_overrides = _typed_env_overrides(args.env, parse_sets(args.env_set, "--env-set"))
+            env_overrides = config_lib.typed_env_overrides(args.env, parse_sets(args.env_set, "--env-set"))
         try:
             ks = _csv(args.k, int)
         except ValueError:

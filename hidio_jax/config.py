@@ -253,6 +253,18 @@ def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] |
     return cfg
 
 
+def typed_env_overrides(env: str, raw: dict[str, str]) -> dict:
+    """`--env-set KEY=VALUE` strings as the task config's typed fields; an unknown key names the valid ones."""
+    cls = envs_mjx.config_class(env)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    out = {}
+    for k, v in raw.items():
+        if k not in fields:
+            raise ValueError(f"unknown env override {k!r} for {cls.__name__}; valid: {sorted(fields)}")
+        out[k] = _coerce(f"env.{k}", v, fields[k].type)
+    return out
+
+
 def _check_env_overrides(name: str, overrides: dict[str, Any]) -> None:
     from envs_mjx.base import replace_config
 

@@ -55,19 +55,8 @@ def config_from_args(args) -> config_lib.ExperimentConfig:
     overrides = _overrides(args)
     env_overrides = parse_sets(args.env_set, "--env-set")
     if env_overrides:
-        env_overrides = _typed_env_overrides(args.env, env_overrides)
+        env_overrides = config_lib.typed_env_overrides(args.env, env_overrides)
     return config_lib.experiment_config(args.env or "kick_ball", args.algo or "hidio", overrides, env_overrides)
-
-
-def _typed_env_overrides(env: str, raw: dict[str, str]) -> dict:
-    cls = envs_mjx.config_class(env)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    out = {}
-    for k, v in raw.items():
-        if k not in fields:
-            raise ValueError(f"unknown env override {k!r} for {cls.__name__}; valid: {sorted(fields)}")
-        out[k] = config_lib._coerce(f"env.{k}", v, fields[k].type)
-    return out
 
 
 def default_run_dir(cfg: config_lib.ExperimentConfig) -> str:
@@ -192,9 +181,9 @@ def resume_config(run_dir: str, args) -> config_lib.ExperimentConfig:
     overrides = _overrides(args)
     requested = config_lib.apply_overrides(cfg, overrides)
     if args.env_set:
-        requested = dataclasses.replace(requested, env_overrides=tuple(sorted(
-            {**dict(cfg.env_overrides), **_typed_env_overrides(cfg.env, parse_sets(args.env_set, "--env-set"))}
-            .items())))
+        new = config_lib.typed_env_overrides(cfg.env, parse_sets(args.env_set, "--env-set"))
+        merged = {**dict(cfg.env_overrides), **new}
+        requested = dataclasses.replace(requested, env_overrides=tuple(sorted(merged.items())))
     if args.algo is not None and args.algo != cfg.algo:
         raise ValueError(f"--resume: the run is {cfg.algo!r}, not --algo {args.algo!r}")
     if args.env is not None and envs_mjx.canonical_name(args.env) != cfg.env:

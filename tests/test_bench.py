@@ -73,6 +73,19 @@ def test_the_loop_headline_pairs_each_loop_with_brax_and_the_raw_env_at_its_sett
     assert by[(1024, 8.0)]["raw_env_steps_per_s"] is None  # the raw env was measured at 2048 envs only
 
 
+def test_env_set_rows_stay_apart_from_the_default_tasks_in_the_headline():
+    rows = {"pusher/256envs/batch2048/sac/ratio32": {"env_steps_per_s": 100.0},
+            "pusher[fixed_solver_loop=True]/256envs/batch2048/sac/ratio32": {"env_steps_per_s": 130.0},
+            "pusher[fixed_solver_loop=True]/256envs/batch2048/brax_sac/ratio32": {"env_steps_per_s": 65.0}}
+    h = loop.headline({"card": "X", "date": "d", "jax": "j", "rows": rows})["rows"]
+    assert len(h) == 2
+    plain = next(r for r in h if "env_overrides" not in r)
+    scan = next(r for r in h if r.get("env_overrides") == "fixed_solver_loop=True")
+    assert plain["task"] == scan["task"] == "pusher"
+    assert plain["sac_env_steps_per_s"] == 100.0 and plain["brax_sac_env_steps_per_s"] is None
+    assert scan["sac_over_brax"] == pytest.approx(2.0)
+
+
 def test_kernels_of_the_scanned_update_count_the_bodies_of_its_calls():
     """experiments/bench/learner.py's count: fusions one each, a call or an async call (a part on a stream of its
     own) by its body's instructions, bookkeeping (tuples, parameters, async-done) not at all, conditionals apart."""

@@ -3,7 +3,7 @@ replay ratios, where the time of a step goes, brax's SAC trainer at the same set
 
     python -m experiments.bench.loop [--task pusher] [--num-envs 2048[,4096,...]] [--batch 2048] [--ratios 1,8,64]
                                      [--algos sac,hidio] [--brax] [--mesh] [--replay 524288] [--seconds 6]
-                                     [--set KEY=VALUE ...]
+                                     [--set KEY=VALUE ...] [--env-set KEY=VALUE ...]
 
 For each replay ratio r (sampled transitions per collected one) the loop takes one env step of all envs and then
 u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R env steps, u updates). Per algo:
@@ -19,6 +19,9 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
 - `--brax`: brax's SAC trainer on the same env, envs, batch, updates per env step, nets and replay, run past the
   point where its replay is full (its insert then rolls the whole buffer every step); its own 'training/sps' of
   the last epoch, a shim for the removed jax.device_put_replicated installed in the benchmark only.
+
+`--env-set` builds every loop of the command (ours, brax's, raw) on the task with those config fields, e.g.
+`--env-set fixed_solver_loop=true`; its rows are keyed `task[field=value]`, beside the default task's.
 
 Results merge into experiments/results/loop_{cpu,gpu}.json (one entry per task, envs, batch, algo and ratio, so
 that several commands build one table) and the headline figures, from all of them, go to perf_{cpu,gpu}.json.
@@ -57,12 +60,12 @@ def updates_and_rollout(ratio: float, num_envs: int, batch: int) -> tuple[int, i
     return f.numerator, f.denominator
 
 
-def loop_config(task, algo, num_envs, batch, ratio, replay, iterations, overrides):
+def loop_config(task, algo, num_envs, batch, ratio, replay, iterations, overrides, env_overrides=None):
     updates, rollout = updates_and_rollout(ratio, num_envs, batch)
     cfg = config_lib.experiment_config(task, algo, {
         **NETS, "loop.num_envs": num_envs, "loop.rollout_length": rollout, "loop.updates_per_iteration": updates,
         "sac.batch_size": batch, "loop.replay_size": replay, "loop.warmup_steps": 2 * num_envs * rollout,
-        "loop.iterations_per_call": iterations, "loop.eval_episodes": 1, **overrides})
+        "loop.iterations_per_call": iterations, "loop.eval_episodes": 1, **overrides}, env_overrides)
     return cfg
 
 
@@ -150,7 +153,8 @@ def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
     rows, collect = [], None
     for ratio in args.ratios:
         updates, rollout = updates_and_rollout(ratio, num_envs, args.batch)
-        cfg = loop_config(task, algo, num_envs, args.batch, ratio, args.replay, args.iterations, overrides)
+        cfg = loop_config(task, algo, num_envs, args.batch, ratio, args.replay, args.iterations, overrides,
+                          args.env_overrides)
         exp = build(cfg)
         row = {"task": task, "algo": algo, "num_envs": num_envs, "batch": args.batch,
                "replay_ratio": cfg.replay_ratio, "updates_per_iteration": updates, "rollout_length": rollout,
@@ -207,12 +211,15 @@ def headline(loop: dict) -> dict:
         task, envs, batch, kind, ratio = key.split("/")
         groups.setdefault((task, envs, batch), {})[(kind, ratio)] = row
     out = []
-    for (task, envs, batch), rows in sorted(groups.items()):
+    for (variant, envs, batch), rows in sorted(groups.items()):
+        task, _, env_set = variant.partition("[")
         raw = rows.get(("raw", "ratio0"), {}).get("env_steps_per_s")
         for ratio in sorted({r for k, r in rows if k != "raw"}, key=lambda r: float(r[len("ratio"):])):
             h = {"card": loop["card"], "task": task, "num_envs": int(envs[:-len("envs")]),
                  "batch": int(batch[len("batch"):]), "replay_ratio": float(ratio[len("ratio"):]),
                  "raw_env_steps_per_s": raw}
+            if env_set:
+                h["env_overrides"] = env_set.rstrip("]")
             for algo in ("hidio", "sac", "brax_sac"):
                 h[f"{algo}_env_steps_per_s"] = rows.get((algo, ratio), {}).get("env_steps_per_s")
             for algo in ("hidio", "sac"):
@@ -246,11 +253,14 @@ def main(argv=None):
     p.add_argument("--seconds", type=float, default=4.0, help="time whole chunks for at least this long")
     p.add_argument("--iterations", type=int, default=32, help="iterations scanned per jitted chunk")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
+    p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="task config fields for every loop of the command, e.g. fixed_solver_loop=true")
     args = p.parse_args(argv)
     args.ratios = [float(r) for r in args.ratios.split(",")]
     args.num_envs = [int(n) for n in args.num_envs.split(",")]
     task = envs_mjx.canonical_name(args.task)
     overrides = parse_sets(args.set, "--set")
+    args.env_overrides = config_lib.typed_env_overrides(task, parse_sets(args.env_set, "--env-set"))
     card = device_name()
     tag = "gpu" if on_gpu() else "cpu"
     command = " ".join(["python -m experiments.bench.loop", *(sys.argv[1:] if argv is None else argv)])
@@ -265,18 +275,21 @@ def main(argv=None):
 
 def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tuple]:
     """Every asked-for loop at `num_envs`, each row recorded as soon as it is measured; the table's rows."""
-    base = f"{task}/{num_envs}envs/batch{args.batch}"
+    variant = ",".join(f"{k}={v}" for k, v in sorted(args.env_overrides.items()))
+    base = f"{task}[{variant}]" if variant else task
+    base = f"{base}/{num_envs}envs/batch{args.batch}"
     table = []
 
     def record(kind: str, ratio, value: dict):
-        value = {**value, "command": command, "overrides": {k: str(v) for k, v in overrides.items()}}
+        value = {**value, "command": command, "overrides": {k: str(v) for k, v in overrides.items()},
+                 "env_overrides": {k: str(v) for k, v in args.env_overrides.items()}}
         out = merged(f"loop_{tag}.json", card)
         out["rows"][f"{base}/{kind}/ratio{ratio:g}"] = value
         write_json(f"loop_{tag}.json", out)
         write_json(f"perf_{tag}.json", headline(out))  # after every row: a command cut short keeps its figures
 
     if args.raw:
-        r = raw_env(task, num_envs, 200)
+        r = raw_env(task, num_envs, 200, **args.env_overrides)
         record("raw", 0, r)
         table.append(("raw env", num_envs, "", r["env_steps_per_s"]))
         print(f"raw env {num_envs} envs: {r['env_steps_per_s']:,.0f} env steps/s", flush=True)
@@ -285,7 +298,7 @@ def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tupl
             record(algo, r["replay_ratio"], r)
             table.append((algo, num_envs, r["replay_ratio"], r["env_steps_per_s"]))
     if args.brax:
-        env = envs_mjx.make(task)
+        env = envs_mjx.make(task, **args.env_overrides)
         for ratio in args.ratios:
             updates, rollout = updates_and_rollout(ratio, num_envs, args.batch)
             if rollout != 1:
@@ -293,7 +306,8 @@ def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tupl
                       f"not an integer: skipped", flush=True)
                 continue
             steps = 2 * args.replay + 8 * num_envs * 8  # well past a full replay, for the last epoch
-            b = brax_sac(task, num_envs, args.batch, updates, args.replay, 2 * num_envs, steps)
+            b = brax_sac(task, num_envs, args.batch, updates, args.replay, 2 * num_envs, steps,
+                         env_overrides=args.env_overrides)
             b.update({"replay_ratio": ratio, "num_timesteps": steps, "episode_length": env.episode_length})
             record("brax_sac", ratio, b)
             table.append(("brax_sac", num_envs, ratio, b["env_steps_per_s"]))

@@ -59,15 +59,16 @@ def ours(task, algo, num_envs, batch, updates, replay, warmup, measure_steps) ->
             "replay_ratio": cfg.replay_ratio}
 
 
-def brax_sac(task, num_envs, batch, updates, replay, warmup, steps, hook=None) -> dict:
-    """brax's SAC trainer on our env; `hook(step, metrics)`, if given, after each of its progress calls."""
+def brax_sac(task, num_envs, batch, updates, replay, warmup, steps, hook=None, env_overrides=None) -> dict:
+    """brax's SAC trainer on our env (built with `env_overrides`); `hook(step, metrics)`, if given, after each of its
+    progress calls."""
     install_brax_shim()
     import functools
 
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac_train
 
-    env = envs_mjx.make(task)
+    env = envs_mjx.make(task, **(env_overrides or {}))
     records = []
 
     def progress(n, metrics):
