@@ -29,13 +29,19 @@ class AutoResetBatchEnv(Wrapper):
     info keys added: key (per-env PRNG key), steps, termination, truncation, final_obs, episode_return,
     episode_length (of the running episode), final_return / final_length (of the episode that ended on this
     step; meaningful where done), and final_success (metrics['success'] on that step).
+
+    reset_every_step: draw the reset states of all envs on every step and select the finished ones, instead of
+    a `lax.cond` that skips that work where no env finished. The same states; no conditional left, whose
+    predicate a GPU would copy to the host and wait on every step, for a reset's work (an `mjx.forward`) on
+    every step.
     """
 
-    def __init__(self, env: Env, num_envs: int, episode_length: int | None = None):
+    def __init__(self, env: Env, num_envs: int, episode_length: int | None = None, reset_every_step: bool = False):
         super().__init__(env)
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = num_envs
+        self.reset_every_step = reset_every_step
         self.episode_length = int(episode_length if episode_length is not None else env.episode_length)
         if self.episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
@@ -79,7 +85,10 @@ class AutoResetBatchEnv(Wrapper):
             fresh, new_keys = self._reset_slots(own["key"])
             return _where(done > 0, fresh, nxt), jnp.where(done[:, None] > 0, new_keys, own["key"])
 
-        after, keys = jax.lax.cond(jnp.any(done > 0), with_resets, lambda _: (nxt, own["key"]), None)
+        if self.reset_every_step:
+            after, keys = with_resets(None)
+        else:
+            after, keys = jax.lax.cond(jnp.any(done > 0), with_resets, lambda _: (nxt, own["key"]), None)
 
         is_done = done > 0
         info = dict(after.info)

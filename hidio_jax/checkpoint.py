@@ -9,6 +9,7 @@ would be right.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from typing import Any
@@ -139,8 +140,19 @@ def identity(cfg_dict: dict) -> dict:
     return {**cfg_dict, "loop": {k: v for k, v in cfg_dict["loop"].items() if k not in RUN_LENGTH_FIELDS}}
 
 
+def with_defaults(cfg_dict: dict) -> dict:
+    """A saved config with the fields it lacks at their defaults: a run made before a field existed computed what
+    its default computes (a new field's default is the old behaviour), so it resumes under this code."""
+    out = dict(cfg_dict)
+    for name, cls in (("sac", config_lib.SACConfig), ("loop", config_lib.LoopConfig),
+                      ("hidio", config_lib.HIDIOConfig)):
+        if isinstance(out.get(name), dict):
+            out[name] = {**dataclasses.asdict(cls()), **out[name]}
+    return out
+
+
 def config_differences(saved: dict, requested: dict) -> list[tuple[str, Any, Any]]:
-    norm = lambda d: json.loads(json.dumps(identity(d)))  # noqa: E731  (tuples and lists compare alike)
+    norm = lambda d: json.loads(json.dumps(identity(with_defaults(d))))  # noqa: E731  (tuples, lists alike)
     return _diff(norm(saved), norm(requested))
 
 

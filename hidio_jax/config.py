@@ -95,6 +95,10 @@ class LoopConfig:
     # iteration's batches in memory (Pusher, paper config: HIDIO 175 MiB, SAC 38 MiB per run). On 2 CPU cores
     # the scanned update loses 17-22% of its instructions and runs as fast or faster; GPU not yet measured.
     presample: bool = True
+    # The autoreset draws every env's reset state on every step and selects the finished ones
+    # (envs_mjx.AutoResetBatchEnv): no conditional left in a chunk, for a reset's physics (an mjx.forward) on
+    # every step. With the task's fixed_solver_loop, a chunk has no host sync at all. Off: speed unmeasured.
+    reset_every_step: bool = False
 
     def validate(self) -> None:
         _positive(self, "num_envs", "rollout_length", "replay_size", "total_steps", "action_repeat", "log_every",

@@ -33,7 +33,7 @@ def make_agent(cfg: ExperimentConfig, env: envs_mjx.MjxEnv):
 def build(cfg: ExperimentConfig) -> Experiment:
     cfg.validate()
     env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides))
-    benv = envs_mjx.AutoResetBatchEnv(env, cfg.loop.num_envs)
+    benv = envs_mjx.AutoResetBatchEnv(env, cfg.loop.num_envs, reset_every_step=cfg.loop.reset_every_step)
     if cfg.loop.action_repeat > 1:
         benv = envs_mjx.ActionRepeatBatchEnv(benv, cfg.loop.action_repeat)
     agent = make_agent(cfg, env)

@@ -205,3 +205,14 @@ def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):
     assert "the run is on 'reacher'" in capsys.readouterr().err
     assert train.main([*ARGS, "--run", str(full)]) == 2
     assert "holds a run already" in capsys.readouterr().err
+
+
+def test_a_saved_config_without_a_newer_field_compares_at_its_default():
+    cfg = config_lib.experiment_config("reacher", "sac")
+    old = cfg.to_dict()
+    old["loop"] = {k: v for k, v in old["loop"].items() if k != "reset_every_step"}  # saved before it existed
+    assert ckpt.config_differences(old, cfg.to_dict()) == []
+    other = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=True))
+    assert ckpt.config_differences(old, other.to_dict()) == [("loop.reset_every_step", False, True)]
+    old["loop"]["no_such_field"] = 1  # a field this code does not know still shows
+    assert ckpt.config_differences(old, cfg.to_dict()) == [("loop.no_such_field", 1, None)]

@@ -1,5 +1,6 @@
-"""MJX's solver loop as a scan (envs_mjx/fixed_solver.py, `fixed_solver_loop=True`): no data-dependent loop left
-in any task's step or in a training chunk, and the same physics as mjx's own while loop."""
+"""What a GPU would wait on inside a training chunk, and the options that remove it: MJX's solver loop as a scan
+(envs_mjx/fixed_solver.py, `fixed_solver_loop=True`; no data-dependent loop left, the same physics as mjx's own
+while loop) and the autoreset without its conditional (`loop.reset_every_step`; the same episodes)."""
 
 import jax
 import numpy as np
@@ -61,3 +62,27 @@ def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(
         trainer = build(cfg).trainer
         jaxpr = jax.make_jaxpr(trainer._chunk)(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
         assert (count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")) == (whiles, 1)
+    if algo == "sac":  # and with the reset drawn on every step, nothing is left to wait on
+        cfg = config_lib.experiment_config("reacher", algo, {**small, "loop.reset_every_step": True},
+                                           env_overrides={"fixed_solver_loop": True})
+        trainer = build(cfg).trainer
+        jaxpr = jax.make_jaxpr(trainer._chunk)(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
+        assert (count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")) == (0, 0)
+
+
+def test_resetting_every_step_draws_the_same_episodes():
+    env = envs_mjx.make("reacher", episode_length=3)
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (8, 4, env.action_size), minval=-1.0, maxval=1.0)
+
+    def run(benv):
+        def body(s, a):
+            s = benv.step(s, a)
+            return s, (s.obs, s.info["final_obs"], s.done, s.pipeline_state.qpos)
+
+        return jax.jit(lambda k: jax.lax.scan(body, benv.reset(k), actions)[1])(jax.random.PRNGKey(2))
+
+    skip = run(envs_mjx.AutoResetBatchEnv(env, 4))
+    every = run(envs_mjx.AutoResetBatchEnv(env, 4, reset_every_step=True))
+    assert np.asarray(skip[2]).sum() == 8  # two resets of each env: the selection is exercised
+    for a, b in zip(skip, every, strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-6)

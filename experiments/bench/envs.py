@@ -5,8 +5,9 @@
 CPU default batches 1, 256, 4096; GPU 4096, 16384, 65536. Writes experiments/results/envs_{cpu,gpu}.json
 ({"card": ..., "<task>": {"<batch>": env_steps_per_s}}) and envs_{cpu,gpu}_detail.json (compile times,
 physics steps/s, settings), then prints a table. `--solver-loops` also times each task and batch with the solver
-loop as a scan (`fixed_solver_loop=True`; envs_mjx/fixed_solver.py) in the same command: the detail JSON gets its
-figures and the ratio scan / mjx's while loop.
+loop as a scan (`fixed_solver_loop=True`; envs_mjx/fixed_solver.py), and with the scan and the autoreset drawing
+resets on every step (`reset_every_step`: no conditional, so no host sync in the step at all), in the same
+command: the detail JSON gets their figures and their ratios to the default step.
 """
 
 from __future__ import annotations
@@ -23,9 +24,9 @@ import envs_mjx
 from experiments.bench.common import RESULTS, device_name, on_gpu, stamp, write_json
 
 
-def measure(name: str, batch: int, steps: int, **env_overrides) -> dict:
+def measure(name: str, batch: int, steps: int, reset_every_step: bool = False, **env_overrides) -> dict:
     env = envs_mjx.make(name, **env_overrides)
-    benv = envs_mjx.AutoResetBatchEnv(env, batch)
+    benv = envs_mjx.AutoResetBatchEnv(env, batch, reset_every_step=reset_every_step)
 
     def roll(state, key):
         def body(s, k):
@@ -77,7 +78,7 @@ def main(argv=None):
     p.add_argument("--batches", default=None, help="comma-separated; default by platform")
     p.add_argument("--steps", type=int, default=200, help="env steps per measured call (2 arm episodes)")
     p.add_argument("--solver-loops", action="store_true",
-                   help="also time the solver loop as a scan, for the ratio scan / mjx's while loop")
+                   help="also time the solver loop as a scan, and that with resets drawn every step")
     p.add_argument("--merge", action="store_true",
                    help="update the committed results JSON with these tasks/batches, not replace it")
     args = p.parse_args(argv)
@@ -102,7 +103,11 @@ def main(argv=None):
             if args.solver_loops:
                 r["scan_solver_loop"] = scan = measure(task, b, args.steps, fixed_solver_loop=True)
                 r["scan_over_while"] = scan["env_steps_per_s"] / r["env_steps_per_s"]
-                ratio = f"  solver loop as a scan {scan['env_steps_per_s']:12,.0f} ({r['scan_over_while']:.3f}x)"
+                r["no_host_sync"] = free = measure(task, b, args.steps, reset_every_step=True, fixed_solver_loop=True)
+                r["no_host_sync_over_default"] = free["env_steps_per_s"] / r["env_steps_per_s"]
+                ratio = (f"  solver loop as a scan {scan['env_steps_per_s']:12,.0f} ({r['scan_over_while']:.3f}x)"
+                         f"  + reset every step {free['env_steps_per_s']:12,.0f} "
+                         f"({r['no_host_sync_over_default']:.3f}x)")
             headline[task][str(b)] = round(r["env_steps_per_s"])
             detail["results"][task][str(b)] = r
             rows.append((task, b, r["env_steps_per_s"], r["physics_steps_per_s"], r["compile_s"]))
