@@ -53,7 +53,8 @@ class TaskConfig:
     # The solver's `iterations` as a scan instead of mjx's while loop (envs_mjx/fixed_solver.py): the same result
     # and no host sync per solver iteration on a GPU, but every iteration runs even when all envs have converged.
     # Off by default: on 2 CPU cores at 256 envs it ran GoalTask at 0.72x and KickBall at 0.67x (BENCHMARKS.md);
-    # its GPU effect is not measured yet (experiments/bench/envs.py --solver-loops).
+    # on an H100 Pusher ran at 1.065x at 4096 envs, GoalTask and KickBall not measured yet there
+    # (experiments/bench/envs.py --solver-loops).
     fixed_solver_loop: bool = False
 
     def validate(self) -> None:

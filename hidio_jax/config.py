@@ -97,7 +97,8 @@ class LoopConfig:
     presample: bool = True
     # The autoreset draws every env's reset state on every step and selects the finished ones
     # (envs_mjx.AutoResetBatchEnv): no conditional left in a chunk, for a reset's physics (an mjx.forward) on
-    # every step. With the task's fixed_solver_loop, a chunk has no host sync at all. Off: speed unmeasured.
+    # every step. With the task's fixed_solver_loop, a chunk has no host sync at all. Off: with the scan, Pusher at
+    # 4096 envs ran at 0.882x of the default step on an H100 (BENCHMARKS.md).
     reset_every_step: bool = False
 
     def validate(self) -> None:

@@ -55,19 +55,19 @@ def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(
     # conditional to the host and waits. With the solver loop as a scan and the updates selecting instead of
     # branching (sac.update_if), what is left is the autoreset's skip of reset work on steps where no env
     # finished, one conditional per env step (envs_mjx/wrappers.py). Traced only, from the state's shapes.
-    small = {"loop.num_envs": 4, "loop.rollout_length": 3, "loop.updates_per_iteration": 2,
-             "loop.iterations_per_call": 2, "loop.replay_size": 1024, "sac.batch_size": 8}
-    for fixed, whiles in ((True, 0), (False, 2)):  # mjx's own loop: in the step, and in the reset under the cond
+    def waits(fixed: bool, reset_every_step: bool = False) -> tuple[int, int]:
+        small = {"loop.num_envs": 4, "loop.rollout_length": 3, "loop.updates_per_iteration": 2,
+                 "loop.iterations_per_call": 2, "loop.replay_size": 1024, "sac.batch_size": 8,
+                 "loop.reset_every_step": reset_every_step}
         cfg = config_lib.experiment_config("reacher", algo, small, env_overrides={"fixed_solver_loop": fixed})
         trainer = build(cfg).trainer
         jaxpr = jax.make_jaxpr(trainer._chunk)(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
-        assert (count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")) == (whiles, 1)
+        return count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")
+
+    assert waits(fixed=True) == (0, 1)
+    assert waits(fixed=False) == (2, 1)  # mjx's own loop: in the step, and in the reset under the cond
     if algo == "sac":  # and with the reset drawn on every step, nothing is left to wait on
-        cfg = config_lib.experiment_config("reacher", algo, {**small, "loop.reset_every_step": True},
-                                           env_overrides={"fixed_solver_loop": True})
-        trainer = build(cfg).trainer
-        jaxpr = jax.make_jaxpr(trainer._chunk)(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
-        assert (count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")) == (0, 0)
+        assert waits(fixed=True, reset_every_step=True) == (0, 0)
 
 
 def test_resetting_every_step_draws_the_same_episodes():
