@@ -2,7 +2,7 @@
 # bare learner under each XLA flag set, each in its own process (XLA reads its flags once), while time is left.
 #   source scripts/device_prelude.sh && bash scripts/gpu_flags.sh [loop bench flags]
 # BUDGET_S: seconds the whole command may take (default 560); LOOP_S: the loop bench's share (default half);
-# FLAG_SETS (default "prelude graphs xla_default"); ENVS=0 skips the env step; VARIANTS (default "streams flat
+# FLAG_SETS (default "prelude graphs xla_default"; also graphs_body); ENVS=0 skips the env step; VARIANTS (default "streams flat
 # no_presample"; also "fused"): the learner with the critic and HIDIO's scheduler on streams of their own
 # (sac.critic_stream=1 hidio.scheduler_stream=2), sac.flat_optimizer / sac.fused_update on, or loop.presample off
 # (the prelude's flags).
@@ -21,7 +21,11 @@ if [ "$#" -gt 0 ]; then
 fi
 base="$XLA_FLAGS"
 graphs="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL"
-declare -A SETS=([prelude]="$base" [graphs]="$base $graphs --xla_gpu_graph_min_graph_size=1" [xla_default]="")
+# graphs_body: the loop bodies' kernels as graphs, the loops themselves left to the host (graphs with WHILE in them
+# made the learner slower).
+body="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN"
+declare -A SETS=([prelude]="$base" [graphs]="$base $graphs --xla_gpu_graph_min_graph_size=1"
+                 [graphs_body]="$base $body --xla_gpu_graph_min_graph_size=1" [xla_default]="")
 runs=()
 for name in ${FLAG_SETS:-prelude graphs xla_default}; do
   [ "${ENVS:-1}" = 1 ] && runs+=("$name envs")
