@@ -2,14 +2,15 @@
 loop), the discriminator's loss must fall far below that of the best discriminator that ignores its input
 (predicting E[u] = 0: loss D * Var(u) = D / 3), and on fresh rollouts with each option held for a whole episode,
 the discriminator must recognise the option the deterministic worker is following, and the options' end-effector
-paths must differ. The option picture of that checkpoint is drawn on the way."""
+paths must differ. The option picture of that checkpoint is drawn on the way, and its option replay is read back
+in time order (experiments/scheduler_replay.py)."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from experiments import option_pictures
+from experiments import option_pictures, scheduler_replay
 from hidio_jax import checkpoint as ckpt
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
@@ -38,7 +39,7 @@ def trained(tmp_path_factory):
         losses.extend(np.asarray(m["disc_loss"])[trained].tolist())
     run = tmp_path_factory.mktemp("hidio_run")
     saver = ckpt.Checkpointer(str(run))
-    saver.save(int(state.env_steps), state, exp.config, exp.agent.policy_params(state.agent), with_replay=False)
+    saver.save(int(state.env_steps), state, exp.config, exp.agent.policy_params(state.agent), with_replay=True)
     saver.close()
     return exp, state, losses, run
 
@@ -74,3 +75,18 @@ def test_held_options_are_recognised_on_fresh_rollouts_and_pictured(trained, tmp
     out = tmp_path / "options.png"
     option_pictures.plot(result, str(out))
     assert out.stat().st_size > 5000
+
+
+def test_the_option_replay_reads_back_in_time_order(trained):
+    exp, state, _, run = trained
+    # Each option's next start is the next option's start, but where an episode ended: with 48-step episodes and
+    # K = 3, every 16th option of each env, whatever the ring's wrap point.
+    data = scheduler_replay.ordered_options(state.replay.options)
+    same = np.all(np.isclose(data["next_obs"][:-1], data["obs"][1:]), axis=-1)
+    for env in range(same.shape[1]):
+        cuts = np.flatnonzero(~same[:, env])
+        assert len(cuts) > 10 and np.all(np.diff(cuts) == 48 // exp.config.hidio.option_length), (env, cuts[:20])
+    report = scheduler_replay.replay_report(str(run), goal_reward=float(np.median(data["reward"])))
+    assert report["options_held"] == data["reward"].size and report["env_steps"] == int(state.env_steps)
+    assert report["goal_options"] == int((data["reward"] > np.median(data["reward"])).sum())
+    assert np.isfinite(report["q_goal_mean"]) and np.isfinite(report["q_other_mean"])
