@@ -1,4 +1,4 @@
-"""Independent parts of an update on separate GPU streams (XLA's stream annotation, `compute_on('gpu_stream:N')`).
+"""Independent parts of an update on separate GPU streams (XLA's stream annotation, compute type 'gpu_stream:N').
 
 A learner's update is a chain of small kernels (batch 2048, 256-wide layers: a gemm fills a fraction of an H100's
 SMs), and its parts that do not depend on each other, the critic's gradient and the actor's in SAC, HIDIO's
@@ -14,9 +14,10 @@ part is traced to a jaxpr and evaluated with those calls inlined (`_inlined`) be
 from __future__ import annotations
 
 import functools
+import inspect
 
 import jax
-from jax.experimental.compute_on import compute_on
+from jax.experimental import compute_on as _public
 
 # Call-like primitives whose body is evaluated in place. Their custom derivative rules are dropped, which is safe
 # here: a part is traced with its gradients already taken, and nothing differentiates through on_stream.
@@ -75,5 +76,17 @@ def on_stream(stream: int, fn, *args):
         raise ValueError(f"stream must be >= 0 (0: the main stream), got {stream}")
     if stream == 0:
         return fn(*args)
-    with compute_on(f"gpu_stream:{stream}"):
-        return jax.jit(_inlined(fn))(*args)
+    annotated = _stream_transform()(_inlined(fn), compute_type=f"gpu_stream:{stream}",
+                                    out_memory_spaces=jax.memory.Space.Device)
+    return annotated(*args)
+
+
+def _stream_transform():
+    """XLA's annotation as a function transform, f -> f on the given compute type. jax 0.11 made the public
+    `compute_on` this transform (before, it was a context manager and the transform was `compute_on2`): the one
+    spelling that both the CPU machine's jax 0.10 and the GPU machine's 0.11 run."""
+    if "out_memory_spaces" in inspect.signature(_public.compute_on).parameters:
+        return _public.compute_on
+    from jax._src.compute_on import compute_on2  # jax 0.10: the same transform under its first name
+
+    return compute_on2

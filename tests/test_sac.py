@@ -165,6 +165,23 @@ def test_critic_on_its_own_stream_is_the_same_update():
     chex.assert_trees_all_close(out["two"], out["one"], rtol=1e-6, atol=1e-7)
 
 
+def test_streams_use_the_transform_spelling_of_jax_0_11(monkeypatch):
+    """jax 0.11 (the GPU machine's) made `compute_on` a function transform with required keyword arguments; the
+    context-manager call of 0.10 raised a TypeError there. Under a stand-in with 0.11's signature, on_stream
+    must go through it with the stream's compute type."""
+    from hidio_jax import streams
+
+    calls = []
+
+    def compute_on(f=None, *, compute_type, out_memory_spaces, compiler_options=None):
+        calls.append((compute_type, out_memory_spaces))
+        return f
+
+    monkeypatch.setattr(streams._public, "compute_on", compute_on)
+    assert streams.on_stream(3, lambda x, y: {"sum": x + y}, 1.0, 2.0) == {"sum": 3.0}
+    assert calls == [("gpu_stream:3", jax.memory.Space.Device)]
+
+
 def test_a_negative_stream_is_refused():
     from hidio_jax import config as config_lib
     from hidio_jax.streams import on_stream
