@@ -30,9 +30,10 @@ def make_agent(cfg: ExperimentConfig, env: envs_mjx.MjxEnv):
     return HIDIOAgent.from_config(cfg, env.observation_size, env.action_size)
 
 
-def build(cfg: ExperimentConfig) -> Experiment:
+def build(cfg: ExperimentConfig, env: envs_mjx.MjxEnv | None = None) -> Experiment:
+    """env: the task, if not the registry's `cfg.env` with `cfg.env_overrides` (a wrapped one, for experiments)."""
     cfg.validate()
-    env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides))
+    env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides)) if env is None else env
     benv = envs_mjx.AutoResetBatchEnv(env, cfg.loop.num_envs, reset_every_step=cfg.loop.reset_every_step)
     if cfg.loop.action_repeat > 1:
         benv = envs_mjx.ActionRepeatBatchEnv(benv, cfg.loop.action_repeat)
