@@ -45,10 +45,10 @@ def replay_report(run_dir: str, goal_reward: float = 0.5) -> dict:
     cfg = config_lib.from_dict(ckpt.with_defaults(meta["config"]))
     if cfg.algo != "hidio":
         raise ValueError(f"{run_dir}: a {cfg.algo!r} run has no scheduler; valid: a 'hidio' run")
+    if not meta["with_replay"]:  # refused before anything is built or restored
+        raise ValueError(f"{meta['dir']}/{meta['step']}: saved without its replay (loop.checkpoint_replay_max_mb)")
     exp = build(cfg)
     state, meta = ckpt.restore(run_dir, exp.trainer.init(jax.random.PRNGKey(cfg.loop.seed)), cfg)
-    if not meta["with_replay"]:
-        raise ValueError(f"{meta['dir']}/{meta['step']}: saved without its replay (loop.checkpoint_replay_max_mb)")
     data = ordered_options(state.replay.options)
     sched, params = exp.agent.scheduler, state.agent.scheduler
     flat = {k: v.reshape(-1, *v.shape[2:]) for k, v in data.items()}
