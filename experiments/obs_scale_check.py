@@ -1,19 +1,22 @@
-"""Does the observation's scale stop HIDIO from discovering options? The reproduction's HIDIO run of a task, twice
-from the same seed: on the raw observation, and on the observation divided per dim by its mean |x| under
-uniformly random actions (floored at 1, so small dims stay as they are). Discovery shows in the discriminator's
+"""Does the observation's scale stop HIDIO from discovering options? The reproduction's HIDIO run of a task, from
+the same seed: on the raw observation ("raw"), on the observation divided per dim by its mean |x| under uniformly
+random actions, floored at 1 ("scaled", a fixed scale), and with the agents' running normaliser
+(sac.normalize_observations, "normalized": the fix, hidio_jax/normalizer.py). Discovery shows in the discriminator's
 loss falling below chance (D / 3 for uniform options) and in the worker's entropy falling; without it the worker
 maximises its entropy bonus and acts at random.
 
-    python -m experiments.obs_scale_check [--task reacher] [--steps 460000] [--variants raw,scaled]
+    python -m experiments.obs_scale_check [--task reacher] [--steps 460000] [--variants raw,scaled,normalized]
 
 Each variant prints a line per chunk; the JSON (experiments/results/obs_scale_<task>_{cpu,gpu}.json, or under $OUT)
-holds the scale and every chunk's worker entropy, discriminator loss and scheduler entropy. A diagnostic at
-the reproduction's settings, not a fix: nothing in the training stack normalises observations.
+holds the scale and every chunk's worker entropy, discriminator loss and scheduler entropy, at the
+reproduction's settings.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 
@@ -23,11 +26,11 @@ import numpy as np
 from brax.envs.base import Wrapper
 
 import envs_mjx
-from experiments.bench.common import stamp, write_json
+from experiments.bench.common import RESULTS, stamp, write_json
 from experiments.reproduce import driver
 from hidio_jax.experiment import build
 
-VARIANTS = ("raw", "scaled")
+VARIANTS = ("raw", "scaled", "normalized")
 
 
 class ScaledObservation(Wrapper):
@@ -65,7 +68,8 @@ def random_action_scale(env, num_envs: int = 64, steps: int = 100, seed: int = 0
 
 
 def train(task: str, variant: str, steps: int, scale: np.ndarray) -> list[dict]:
-    cfg = driver.method_config(task, "hidio_state_action", 0, steps, {})
+    cfg = driver.method_config(task, "hidio_state_action", 0, steps,
+                               {"sac.normalize_observations": variant == "normalized"})
     env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides))
     exp = build(cfg, ScaledObservation(env, scale) if variant == "scaled" else env)
     state = exp.trainer.init(jax.random.PRNGKey(cfg.loop.seed))
@@ -82,6 +86,22 @@ def train(task: str, variant: str, steps: int, scale: np.ndarray) -> list[dict]:
         print(f"{variant:6s} {row['env_steps']:>8d} env steps  worker entropy {row['worker_entropy']:6.2f}  "
               f"disc loss {row['disc_loss']:5.2f}  scheduler entropy {row['scheduler_entropy']:5.2f}", flush=True)
     return rows
+
+
+def _earlier(path: str, result: dict) -> dict:
+    """The variants of an earlier result at `path` with the same task, steps and scale ({} if none)."""
+    try:
+        with open(path) as f:
+            old = json.load(f)
+    except (OSError, ValueError):
+        return {}
+    same = all(old.get(k) == result[k] for k in ("task", "steps")) and np.allclose(old.get("scale", []),
+                                                                                     result["scale"])
+    if not same:
+        return {}
+    return {v: r if isinstance(r, dict) else {"stamp": {k: old.get(k) for k in ("date", "jax", "device", "commit")},
+                                              "rows": r}
+            for v, r in old.get("variants", {}).items()}
 
 
 def main(argv=None) -> int:
@@ -105,13 +125,18 @@ def main(argv=None) -> int:
     cfg = driver.method_config(task, "hidio_state_action", 0, int(args.steps), {})
     result = {**stamp(), "task": task, "steps": int(args.steps), "scale": scale.tolist(),
               "chance_disc_loss": cfg.hidio.option_dim / 3.0, "variants": {}}
+    where = "gpu" if jax.default_backend() == "gpu" else "cpu"
+    name = f"obs_scale_{task}_{where}.json"
     for v in variants:
         result["variants"][v] = train(task, v, int(args.steps), scale)
-    where = "gpu" if jax.default_backend() == "gpu" else "cpu"
-    print(f"wrote {write_json(f'obs_scale_{task}_{where}.json', result)}")
+    # Variants run earlier at the same settings stay in the file beside these (each keeps the stamp it ran under).
+    old = _earlier(os.path.join(os.environ.get("OUT") or RESULTS, name), result)
+    result["variants"] = {**old, **{v: {"stamp": stamp(), "rows": rows} for v, rows in result["variants"].items()}}
+    print(f"wrote {write_json(name, result)}")
     print(f"| variant | env steps | worker entropy | disc loss (chance {result['chance_disc_loss']:.2f}) |")
     print("|---|---|---|---|")
-    for v, rows in result["variants"].items():
+    for v, ran in result["variants"].items():
+        rows = ran["rows"] if isinstance(ran, dict) else ran
         if rows:
             last = rows[-1]
             print(f"| {v} | {last['env_steps']} | {last['worker_entropy']:.2f} | {last['disc_loss']:.2f} |")

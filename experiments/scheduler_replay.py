@@ -22,6 +22,7 @@ import numpy as np
 
 from hidio_jax import checkpoint as ckpt
 from hidio_jax import config as config_lib
+from hidio_jax import normalizer
 from hidio_jax.experiment import build
 from hidio_jax.run_log import write_json_atomic
 
@@ -52,7 +53,8 @@ def replay_report(run_dir: str, goal_reward: float = 0.5) -> dict:
     data = ordered_options(state.replay.options)
     sched, params = exp.agent.scheduler, state.agent.scheduler
     flat = {k: v.reshape(-1, *v.shape[2:]) for k, v in data.items()}
-    q = jax.jit(lambda o, u: sched.critic.apply(params.critic_params, o, u).min(0))(flat["obs"], flat["option"])
+    obs = normalizer.normalize(state.agent.obs_norm, flat["obs"])  # the critic reads what the agent's learn feeds it
+    q = jax.jit(lambda o, u: sched.critic.apply(params.critic_params, o, u).min(0))(obs, flat["option"])
     q = np.asarray(q).reshape(data["reward"].shape)
     goal = data["reward"] > goal_reward
     before = {}

@@ -48,6 +48,10 @@ class SACConfig:
     # annotation, hidio_jax/streams.py; the same arithmetic; ignored without a GPU). 0: one stream. Off until a GPU
     # measures it.
     critic_stream: int = 0
+    # Every network reads the observation as (obs - mean) / std per dim, from running statistics of all collected
+    # observations (hidio_jax/normalizer.py; brax's normalize_observations), carried in the policy. HIDIO: the
+    # scheduler, the worker and the discriminator alike. Off: the raw observation (the reference's).
+    normalize_observations: bool = False
 
     def validate(self) -> None:
         _positive(self, "learning_rate", "batch_size", "target_update_period", "target_entropy_delta")

@@ -8,10 +8,12 @@ device; Python only logs, evaluates and checkpoints between chunks.
 
 An agent provides: init(key), init_carry(num_envs) (its per-env acting state), act(state, carry, obs, key,
 random, deterministic) -> (action, carry), observe(state, carry, obs, action, next_env_state) -> (carry, record),
-step_stats(record) -> dict of per-step counts to sum, init_replay(record_example, rows), insert(replay, records),
-can_train(replay), sample(state, replay, key) -> one update's gathers, learn(state, sample, key) -> (state,
-metrics), and update(state, replay, key): learn on a sample, their keys split from key. The env axis is explicit
-everywhere and no global state is read, so a multi-device version only has to shard that axis.
+step_stats(record) -> dict of per-step counts to sum, update_obs_stats(state, records) -> state (its running
+observation statistics with a rollout added, or the state as it was), init_replay(record_example, rows),
+insert(replay, records), can_train(replay), sample(state, replay, key) -> one update's gathers, learn(state,
+sample, key) -> (state, metrics), and update(state, replay, key): learn on a sample, their keys split from key.
+The env axis is explicit everywhere and no global state is read, so a multi-device version only has to shard that
+axis.
 """
 
 from __future__ import annotations
@@ -120,6 +122,8 @@ class Trainer:
             step, (ts.env_state, ts.carry), jax.random.split(k_roll, self.rollout_length))
         stats = parallel.psum(jax.tree_util.tree_map(jnp.sum, stats), self.axis)
         replay = self.agent.insert(ts.replay, records)
+        # Before the updates (and from the warm-up on), so that they read this rollout at the scale the next acts at.
+        agent_state = self.agent.update_obs_stats(ts.agent, records)
         env_steps = ts.env_steps + stats["env_steps"]
         train = (env_steps >= self.warmup_steps) & self.agent.can_train(replay)
 
@@ -128,9 +132,9 @@ class Trainer:
             return s, parallel.pmean(jax.tree_util.tree_map(jnp.mean, m), self.axis)
 
         if self.updates_per_iteration > 0:
-            agent_state, metrics = update_if(train, updates, ts.agent)
+            agent_state, metrics = update_if(train, updates, agent_state)
         else:
-            agent_state, metrics = ts.agent, {}
+            metrics = {}
         metrics = {**metrics, **stats, "trained": train.astype(jnp.float32)}
         new = TrainState(agent_state, env_state, carry, replay, key, env_steps, ts.iterations + 1)
         return new, metrics

@@ -84,6 +84,9 @@ class SACState:
     critic_opt: Any
     alpha_opt: Any
     steps: jax.Array  # updates done
+    # The flat SAC agent's observation statistics (hidio_jax/normalizer.py; None: off). The learner carries them
+    # through its update and neither reads nor changes them: the agent normalises its batches (agents/sac.py).
+    obs_norm: Any = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -246,7 +249,9 @@ class SAC:
             lambda new, old: jnp.where(do_target, new, old),
             polyak(state.target_critic_params, critic_params, self.tau), state.target_critic_params)
 
-        new = SACState(actor_params, critic_params, target_params, log_alpha, actor_opt, critic_opt, alpha_opt, steps)
+        new = state.replace(actor_params=actor_params, critic_params=critic_params, target_critic_params=target_params,
+                            log_alpha=log_alpha, actor_opt=actor_opt, critic_opt=critic_opt, alpha_opt=alpha_opt,
+                            steps=steps)
         metrics = {"critic_loss": c_val, "actor_loss": a_val, "alpha_loss": al_val, "alpha": alpha,
                    "q_mean": jnp.mean(q), "entropy": -jnp.mean(logp), "target_q": jnp.mean(target)}
         return new, metrics

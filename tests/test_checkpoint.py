@@ -29,6 +29,8 @@ ARGS = [
     "--set", "sac.hidden=16,16", "--set", "loop.warmup_steps=60", "--set", f"loop.log_every={CHUNK}",
     "--set", f"loop.checkpoint_every={CHUNK}", "--set", "loop.checkpoint_keep=20",
     "--set", "loop.eval_every=0", "--set", "loop.replay_size=800",
+    # On, so that the checkpoints carry the observation statistics: in the state, bitwise on resume, in the policy.
+    "--set", "sac.normalize_observations=true",
 ]
 
 
@@ -91,6 +93,7 @@ def test_resumed_run_is_the_same_run(runs):
     a, _ = ckpt.restore(str(full / "checkpoints" / str(final)), template, cfg)
     b, _ = ckpt.restore(str(cut / "checkpoints" / str(final)), template, cfg)
     assert int(a.env_steps) == int(b.env_steps) == final
+    assert float(a.agent.obs_norm.count) == final // 3  # every observation acted on (action repeat 3)
     la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
     assert len(la) == len(lb)
     for x, y in zip(la, lb, strict=True):  # params, targets, optimiser states, keys, env state, replay: bitwise
@@ -154,6 +157,13 @@ def test_eval_restores_the_policy_alone_and_writes_eval_json(runs, capsys):
     assert result["episodes"] == 4 and result["env"] == "reacher" and result["env_steps"] == 2 * N * CHUNK
     assert 0.0 <= result["success_ci95"][0] <= result["success_rate"] <= result["success_ci95"][1] <= 1.0
     assert "95% CI" in capsys.readouterr().out
+    # The policy alone brings the observation statistics it was trained with.
+    _template.run = full
+    exp, template, cfg = _template()
+    trained, _ = ckpt.restore(str(full), template, cfg)
+    policy = eval_checkpoint.load_policy(str(full))[4]
+    np.testing.assert_array_equal(policy.obs_norm.mean, trained.agent.obs_norm.mean)
+    assert float(policy.obs_norm.count) == float(trained.agent.obs_norm.count) > 0
 
 
 def test_bad_paths_and_damaged_or_foreign_checkpoints_are_refused(runs, tmp_path, capsys):

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import optax
 
 from hidio_jax import features as feats
+from hidio_jax import normalizer
 from hidio_jax import replay as rb
 from hidio_jax.discriminator import Discriminator, discriminator_loss, intrinsic_reward
 from hidio_jax.networks import WorkerTorso, target_entropy
@@ -56,6 +57,7 @@ class HIDIOState:
     disc_params: Any
     disc_opt: Any
     hypers: OptionHypers
+    obs_norm: Any = None  # normalizer.ObsStats, read by all three networks; None: off (sac.normalize_observations)
 
 
 @flax.struct.dataclass
@@ -98,6 +100,7 @@ class HIDIOAgent:
     features: tuple[str, ...] = ()
     axis_name: str | None = None  # data parallel (hidio_jax/parallel.py); see with_devices
     scheduler_stream: int = 0  # > 0: the scheduler's update on this GPU stream, beside the worker's (streams.py)
+    normalize_observations: bool = False
 
     @classmethod
     def from_config(cls, cfg, obs_size: int, action_size: int) -> HIDIOAgent:
@@ -111,7 +114,7 @@ class HIDIOAgent:
         agent = cls(scheduler, worker, Discriminator(tuple(h.discriminator_hidden), h.option_dim), obs_size,
                     action_size, h.option_length, h.option_dim, h.feature, h.shortsighted, s.gamma, s.batch_size,
                     s.learning_rate, h.scheduler_warmup, h.uniform_options, h.worker_embed,
-                    scheduler_stream=h.scheduler_stream)
+                    scheduler_stream=h.scheduler_stream, normalize_observations=s.normalize_observations)
         return agent.with_shapes()
 
     def with_shapes(self, max_option_length: int = 0, min_option_length: int = 0,
@@ -185,7 +188,8 @@ class HIDIOAgent:
         params = own._init_params(key)
         if (own.max_option_length, own.features) != (self.max_option_length, self.features):
             params = jax.tree_util.tree_map(_pad_to, params, jax.eval_shape(self._init_params, key))
-        return HIDIOState(*params, self.hypers())
+        obs_norm = normalizer.init(self.obs_size) if self.normalize_observations else None
+        return HIDIOState(*params, self.hypers(), obs_norm)
 
     def init_carry(self, num_envs: int) -> OptionCarry:
         K = self.max_option_length
@@ -199,6 +203,7 @@ class HIDIOAgent:
         """`option` [N, D], if given, replaces the scheduler's choice at every option start (held options)."""
         k_s, k_w, k_ru, k_ra = jax.random.split(key, 4)
         new = carry.k == 0
+        raw, obs = obs, normalizer.normalize(state.obs_norm, obs)  # the carry's states are read by the worker alone
 
         # The scheduler acts at every step and is kept only where an option starts: skipping it under lax.cond on
         # the other K - 1 steps would cost a host sync per step on a GPU (see sac.update_if).
@@ -218,7 +223,7 @@ class HIDIOAgent:
         if not deterministic:
             action = jnp.where(random, jax.random.uniform(k_ra, action.shape, minval=-1.0, maxval=1.0), action)
         carry = carry.replace(option=u, states=states, actions=prev_actions,
-                              start_obs=jnp.where(new[:, None], obs, carry.start_obs),
+                              start_obs=jnp.where(new[:, None], raw, carry.start_obs),  # to the replay: raw
                               ret=jnp.where(new, 0.0, carry.ret))
         return action, carry
 
@@ -241,6 +246,12 @@ class HIDIOAgent:
 
     def step_stats(self, record) -> dict:
         return {"option_switches": jnp.sum(record["option_end"])}
+
+    def update_obs_stats(self, state: HIDIOState, records) -> HIDIOState:
+        """The observation statistics with a rollout's records [T, N, ...] added (a no-op with them off)."""
+        if state.obs_norm is None:
+            return state
+        return state.replace(obs_norm=normalizer.update(state.obs_norm, records["obs"], self.axis_name))
 
     # --- replay -------------------------------------------------------------------------------------------------
     def init_replay(self, record, rows: int) -> HIDIOReplay:
@@ -320,7 +331,10 @@ class HIDIOAgent:
     def learn(self, state: HIDIOState, sample: dict, key: jax.Array):
         k_next, k_wu, k_su = jax.random.split(key, 3)
         hypers = state.hypers
-        window, sb = sample["window"], sample["options"]
+        # The replay holds raw observations: read here at the statistics of the moment.
+        norm = lambda d: {**d, "obs": normalizer.normalize(state.obs_norm, d["obs"]),  # noqa: E731
+                          "next_obs": normalizer.normalize(state.obs_norm, d["next_obs"])}
+        window, sb = norm(sample["window"]), norm(sample["options"])
         # First in program order, so that with scheduler_stream its stream starts before the worker's work.
         sched_batch = Batch(sb["obs"], sb["option"], sb["reward"], sb["discount"], sb["next_obs"])
 
@@ -353,14 +367,17 @@ class HIDIOAgent:
         metrics = {"disc_loss": dl, "intrinsic_reward": jnp.mean(reward),
                    **{f"worker_{k}": v for k, v in wm.items() if k not in ("alpha_loss",)},
                    **{f"scheduler_{k}": v for k, v in sm.items()}}
-        return HIDIOState(scheduler, worker, disc_params, disc_opt, hypers), metrics
+        return state.replace(scheduler=scheduler, worker=worker, disc_params=disc_params, disc_opt=disc_opt), metrics
 
     def policy_params(self, state: HIDIOState):
-        return {"scheduler": state.scheduler.actor_params, "worker": state.worker.actor_params}
+        """What acting needs: both actors, and the observation statistics where they are on."""
+        return {"scheduler": state.scheduler.actor_params, "worker": state.worker.actor_params,
+                **({} if state.obs_norm is None else {"obs_norm": state.obs_norm})}
 
     def with_policy(self, state: HIDIOState, policy) -> HIDIOState:
         return state.replace(scheduler=state.scheduler.replace(actor_params=policy["scheduler"]),
-                             worker=state.worker.replace(actor_params=policy["worker"]))
+                             worker=state.worker.replace(actor_params=policy["worker"]),
+                             obs_norm=policy.get("obs_norm", state.obs_norm))
 
 
 def _pad_last(x: jax.Array, n: int) -> jax.Array:

@@ -11,6 +11,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from hidio_jax import normalizer
 from hidio_jax import replay as rb
 from hidio_jax.sac import SAC, Batch, SACState
 
@@ -22,10 +23,12 @@ class SACAgent:
     action_size: int
     gamma: float
     batch_size: int
+    normalize_observations: bool = False
 
     @classmethod
     def from_config(cls, cfg, obs_size: int, action_size: int) -> SACAgent:
-        return cls(SAC.from_config(cfg.sac, action_size), obs_size, action_size, cfg.sac.gamma, cfg.sac.batch_size)
+        return cls(SAC.from_config(cfg.sac, action_size), obs_size, action_size, cfg.sac.gamma, cfg.sac.batch_size,
+                   cfg.sac.normalize_observations)
 
     def with_devices(self, axis: str, devices: int) -> SACAgent:
         """This agent as one of `devices` data-parallel replicas: its share of the batch, gradients averaged."""
@@ -33,7 +36,8 @@ class SACAgent:
                                    learner=dataclasses.replace(self.learner, axis_name=axis))
 
     def init(self, key: jax.Array) -> SACState:
-        return self.learner.init(key, jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.action_size)))
+        state = self.learner.init(key, jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.action_size)))
+        return state.replace(obs_norm=normalizer.init(self.obs_size)) if self.normalize_observations else state
 
     def init_carry(self, num_envs: int):
         return ()
@@ -41,7 +45,7 @@ class SACAgent:
     def act(self, state: SACState, carry, obs, key, random, deterministic: bool = False):
         """Actions for a batch of observations; uniform in [-1, 1] where `random` (warm-up)."""
         k_pi, k_rand = jax.random.split(key)
-        action = self.learner.act(state.actor_params, obs, k_pi, deterministic)
+        action = self.learner.act(state.actor_params, normalizer.normalize(state.obs_norm, obs), k_pi, deterministic)
         if not deterministic:
             uniform = jax.random.uniform(k_rand, action.shape, minval=-1.0, maxval=1.0)
             action = jnp.where(random, uniform, action)
@@ -55,6 +59,12 @@ class SACAgent:
 
     def step_stats(self, record) -> dict:
         return {}
+
+    def update_obs_stats(self, state: SACState, records) -> SACState:
+        """The observation statistics with a rollout's records [T, N, ...] added (a no-op with them off)."""
+        if state.obs_norm is None:
+            return state
+        return state.replace(obs_norm=normalizer.update(state.obs_norm, records["obs"], self.learner.axis_name))
 
     def init_replay(self, record, rows: int) -> rb.Replay:
         return rb.init(record, rows)
@@ -70,7 +80,9 @@ class SACAgent:
         return rb.sample(replay, key, self.batch_size)
 
     def learn(self, state: SACState, s, key: jax.Array):
-        batch = Batch(s["obs"], s["action"], s["reward"], self.gamma * (1.0 - s["termination"]), s["next_obs"])
+        norm = lambda x: normalizer.normalize(state.obs_norm, x)  # noqa: E731
+        batch = Batch(norm(s["obs"]), s["action"], s["reward"], self.gamma * (1.0 - s["termination"]),
+                      norm(s["next_obs"]))
         return self.learner.update(state, batch, key)
 
     def update(self, state: SACState, replay: rb.Replay, key: jax.Array):
@@ -78,7 +90,8 @@ class SACAgent:
         return self.learn(state, self.sample(state, replay, k_sample), k_learn)
 
     def policy_params(self, state: SACState):
-        return {"actor": state.actor_params}
+        """What acting needs: the actor, and the observation statistics where they are on."""
+        return {"actor": state.actor_params, **({} if state.obs_norm is None else {"obs_norm": state.obs_norm})}
 
     def with_policy(self, state: SACState, policy) -> SACState:
-        return state.replace(actor_params=policy["actor"])
+        return state.replace(actor_params=policy["actor"], obs_norm=policy.get("obs_norm", state.obs_norm))
