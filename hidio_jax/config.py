@@ -50,7 +50,8 @@ class SACConfig:
     critic_stream: int = 0
     # Every network reads the observation as (obs - mean) / std per dim, from running statistics of all collected
     # observations (hidio_jax/normalizer.py; brax's normalize_observations), carried in the policy. HIDIO: the
-    # scheduler, the worker and the discriminator alike. Off: the raw observation (the reference's).
+    # scheduler, the worker and the discriminator alike. Off: the raw observation (the reference's). On for the
+    # arm tasks (TUNED below).
     normalize_observations: bool = False
 
     def validate(self) -> None:
@@ -242,18 +243,32 @@ ONE_GPU: dict[str, dict[str, Any]] = {
     "goal_task": {"loop.num_envs": 32},
     "kick_ball": {"loop.num_envs": 32},
 }
+# Where this project departs from the authors' settings for a task, because measured runs showed it must (issue #8,
+# experiments/results/REPRODUCTION.md). experiment_config applies them after PAPER, to every algo (a baseline reads
+# what HIDIO reads), so `make train`, the sweeps and the reproduction all get them; --set overrides them as any value.
+# - Observation normalisation on the arm tasks. Reacher's raw observation reaches |x| ~ 60 (its rolls wind up):
+#   HIDIO discovered no options (discriminator loss at chance, the worker's entropy near its maximum) and reached
+#   0.21-0.32 success at 3M env steps; normalised, 1.00 for all three features over 3 seeds (one H100). On Pusher
+#   it keeps HIDIO's 0.98-1.00. GoalTask and KickBall are not yet measured with it, so stay raw.
+TUNED: dict[str, dict[str, Any]] = {
+    "pusher": {"sac.normalize_observations": True},
+    "reacher": {"sac.normalize_observations": True},
+    "goal_task": {},
+    "kick_ball": {},
+}
 # SAC + ActRepeat: the action is held K = 3 env steps (HIDIO.md section 8).
 ALGO_DEFAULTS: dict[str, dict[str, Any]] = {"sac": {}, "sac_actrepeat": {"loop.action_repeat": 3}, "hidio": {}}
 
 
 def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] | None = None,
                       env_overrides: dict[str, Any] | None = None) -> ExperimentConfig:
-    """The paper's config for (env, algo), then `overrides` (dotted keys; values typed or strings)."""
+    """The paper's config for (env, algo), this project's departures for the task (TUNED), then `overrides`
+    (dotted keys; values typed or strings)."""
     name = envs_mjx.canonical_name(env)
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; valid: {list(ALGOS)}")
     cfg = ExperimentConfig(env=name, algo=algo)
-    cfg = apply_overrides(cfg, {**PAPER[name], **ALGO_DEFAULTS[algo]})
+    cfg = apply_overrides(cfg, {**PAPER[name], **TUNED[name], **ALGO_DEFAULTS[algo]})
     cfg = apply_overrides(cfg, overrides or {})
     if env_overrides:
         _check_env_overrides(name, env_overrides)

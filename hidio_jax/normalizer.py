@@ -51,13 +51,14 @@ def update(stats: ObsStats, x: jax.Array, axis_name: str | None = None) -> ObsSt
 
 
 def std(stats: ObsStats) -> jax.Array:
-    """The population std per dim, floored at STD_MIN; 1 before any observation (normalise as the identity)."""
+    """The population std per dim, floored at STD_MIN (1 before any observation)."""
     var = jnp.where(stats.count > 0, stats.m2 / jnp.maximum(stats.count, 1.0), 1.0)
     return jnp.maximum(jnp.sqrt(var), STD_MIN)
 
 
 def normalize(stats: ObsStats | None, x: jax.Array) -> jax.Array:
-    """(x - mean) / std, clipped to +-CLIP, over the last axis; x itself where stats is None (normalisation off)."""
+    """(x - mean) / std, clipped to +-CLIP, over the last axis; x itself where stats is None (normalisation off)
+    or has seen nothing yet."""
     if stats is None:
         return x
-    return jnp.clip((x - stats.mean) / std(stats), -CLIP, CLIP)
+    return jnp.where(stats.count > 0, jnp.clip((x - stats.mean) / std(stats), -CLIP, CLIP), x)

@@ -104,7 +104,11 @@ def spread_check(out: str) -> dict:
     overrides = {"loop.num_envs": 4, "loop.rollout_length": 4, "loop.updates_per_iteration": 2,
                  "sac.batch_size": 16, "sac.hidden": (16, 16), "loop.warmup_steps": 16, "loop.replay_size": 256,
                  "loop.iterations_per_call": 3, "loop.eval_every": 48, "loop.eval_episodes": 2,
-                 "loop.checkpoint_every": 48}
+                 "loop.checkpoint_every": 48,
+                 # Raw observations: this compares float rounding across layouts, and the normaliser's division
+                 # by a std from a few dozen warm-up steps magnifies it past the bound (1.7e-4 seen). The
+                 # normaliser across devices is replicas_check's (statistics and params equal on every device).
+                 "sac.normalize_observations": False}
 
     def configs(total):
         return [config_lib.experiment_config("reacher", "sac", {**overrides, "loop.seed": s,

@@ -65,8 +65,8 @@ def test_held_options_are_recognised_on_fresh_rollouts_and_pictured(trained, tmp
     states = jnp.zeros((T * n, K + 1, obs.shape[-1])).at[:, 0].set(obs[:-1].reshape(T * n, -1))
     states = states.at[:, 1].set(obs[1:].reshape(T * n, -1))
     acts = jnp.zeros((T * n, K, actions.shape[-1])).at[:, 0].set(actions.reshape(T * n, -1))
-    x = feats.feature("state_action", feats.SubTrajectory(states, acts, jnp.zeros(T * n, jnp.int32)))
-    pred = exp.agent.disc.apply(state.agent.disc_params, x).reshape(T, n, D)
+    sub = feats.SubTrajectory(states, acts, jnp.zeros(T * n, jnp.int32))
+    pred = exp.agent.recognise(state.agent, sub).reshape(T, n, D)
     err = float(jnp.mean(jnp.sum(jnp.square(pred - options[None]), -1)))
     assert err < 0.25 * CHANCE, err
     # Different options, different end-effector paths from the same start.

@@ -2,6 +2,8 @@
 agents' wiring: with statistics on, acting and learning are exactly acting and learning on the normalised
 observation with them off, while the replay and the option transitions keep the raw one."""
 
+import dataclasses
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -43,7 +45,7 @@ class StatsTest(chex.TestCase):
     def test_off_and_unseen_are_the_identity(self):
         x = jnp.asarray([[4.0, -7.0]])
         assert normalizer.normalize(None, x) is x
-        np.testing.assert_array_equal(normalizer.normalize(normalizer.init(2), x), x)  # count 0: std 1, mean 0
+        np.testing.assert_array_equal(normalizer.normalize(normalizer.init(2), 10 * x), 10 * x)  # count 0: unclipped
 
 
 def _config(algo, normalize):
@@ -94,6 +96,18 @@ def test_hidio_reads_the_normalised_observation_everywhere():
     chex.assert_trees_all_equal(new.obs_norm, state.obs_norm)  # learning leaves the statistics alone
     assert T == records["obs"].shape[0]
 
+    # The discriminator outside learning (recognise) reads a raw sub-trajectory as learning reads its window,
+    # zero padding included (state_concat reads every slot).
+    concat = dataclasses.replace(agent, feature="state_concat", features=("state_concat",))
+    raw_sub = agent.worker_batch(sample["window"], jnp.zeros((16, 2)), state.hypers)[3]
+    norm_sub = agent.worker_batch(scaled["window"], jnp.zeros((16, 2)), state.hypers)[3]
+    assert float(jnp.max(jnp.abs(norm_sub.states - raw_sub.states))) > 1.0
+    for a_ in (agent, concat):
+        params = a_.disc.init(jax.random.PRNGKey(4), jnp.zeros((1, a_.disc_input_size)))
+        st = state.replace(disc_params=params)
+        np.testing.assert_allclose(a_.recognise(st, raw_sub),
+                                   a_.disc.apply(params, a_.disc_input(st.hypers, norm_sub)), rtol=1e-5, atol=1e-6)
+
     # The rollout's records, raw, are what the statistics take in; the policy carries them.
     grown = agent.update_obs_stats(state, records)
     assert float(grown.obs_norm.count) == float(state.obs_norm.count) + records["obs"].shape[0] * 2
@@ -127,5 +141,11 @@ def test_sac_reads_the_normalised_observation_and_replays_the_raw_one():
     assert set(agent.policy_params(state)) == {"actor", "obs_norm"}
 
 
-def test_the_statistics_are_off_by_default():
-    assert config_lib.experiment_config("reacher", "hidio").sac.normalize_observations is False
+def test_the_arm_tasks_normalise_for_every_algo_and_a_set_turns_it_off():
+    for env in ("reacher", "pusher"):
+        for algo in config_lib.ALGOS:
+            assert config_lib.experiment_config(env, algo).sac.normalize_observations is True
+    assert config_lib.experiment_config("goal_task", "hidio").sac.normalize_observations is False
+    assert config_lib.SACConfig().normalize_observations is False  # an old saved config without it: raw
+    off = config_lib.experiment_config("reacher", "sac", {"sac.normalize_observations": "false"})
+    assert off.sac.normalize_observations is False

@@ -164,6 +164,14 @@ class HIDIOAgent:
             return padded(self.features[0])(sub)
         return jax.lax.switch(hypers.feature, [padded(f) for f in self.features], sub)
 
+    def recognise(self, state: HIDIOState, sub: feats.SubTrajectory) -> jax.Array:
+        """The discriminator's estimate of the option [B, D] behind raw sub-trajectories (evaluation, option
+        checks): their states normalised as learning reads them, the slots past s_{k+1} left zero."""
+        if state.obs_norm is not None:
+            filled = (jnp.arange(sub.states.shape[1])[None] <= sub.k[:, None] + 1)[..., None]
+            sub = sub.replace(states=jnp.where(filled, normalizer.normalize(state.obs_norm, sub.states), 0.0))
+        return self.disc.apply(state.disc_params, self.disc_input(state.hypers, sub))
+
     def worker_input(self, states, actions, k, option, option_length) -> dict:
         return {"states": states, "actions": actions, "steps_left": option_length - 1 - k, "option": option}
 
