@@ -211,7 +211,9 @@ class HIDIOAgent:
         """`option` [N, D], if given, replaces the scheduler's choice at every option start (held options)."""
         k_s, k_w, k_ru, k_ra = jax.random.split(key, 4)
         new = carry.k == 0
-        raw, obs = obs, normalizer.normalize(state.obs_norm, obs)  # the carry's states are read by the worker alone
+        # The carry's states feed the worker alone, normalised when acted on (at most K - 1 steps of statistics
+        # old); s_{h,0} goes to the replay, raw.
+        raw, obs = obs, normalizer.normalize(state.obs_norm, obs)
 
         # The scheduler acts at every step and is kept only where an option starts: skipping it under lax.cond on
         # the other K - 1 steps would cost a host sync per step on a GPU (see sac.update_if).
@@ -231,7 +233,7 @@ class HIDIOAgent:
         if not deterministic:
             action = jnp.where(random, jax.random.uniform(k_ra, action.shape, minval=-1.0, maxval=1.0), action)
         carry = carry.replace(option=u, states=states, actions=prev_actions,
-                              start_obs=jnp.where(new[:, None], raw, carry.start_obs),  # to the replay: raw
+                              start_obs=jnp.where(new[:, None], raw, carry.start_obs),
                               ret=jnp.where(new, 0.0, carry.ret))
         return action, carry
 
