@@ -8,10 +8,10 @@ Why: a network's first layer sees each dim at its own scale. Reacher's raw obser
 rolls wind up), and HIDIO's worker then ignores its option, whose embedding is |u| <= 1 (experiments/
 obs_scale_check.py). brax's SAC has the same switch (`normalize_observations`).
 
-The agents keep the raw observation everywhere it is stored (replay, option carry) and normalise where a network
-reads it, with the statistics of the moment, so that stale samples are read at today's scale. The statistics
-merge batch moments exactly (Chan et al.'s parallel update), over the devices too, so that a run on several
-devices keeps the statistics of the same run on one.
+The agents keep the raw observation everywhere it is stored (the replay, the option transitions' s_{h,0}) and
+normalise where a network reads it, with the statistics of the moment, so that stale samples are read at today's
+scale. The statistics merge batch moments exactly (Chan et al.'s parallel update), over the devices too, so that
+a run on several devices keeps the statistics of the same run on one.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ CLIP = 10.0
 
 @flax.struct.dataclass
 class ObsStats:
-    count: jax.Array  # float32 scalar: observations seen
+    count: jax.Array  # float32 scalar: observations seen (exact to 2^24; past that the merge weights round)
     mean: jax.Array  # [obs]
     m2: jax.Array  # [obs]: sum of squared deviations from the mean
 
