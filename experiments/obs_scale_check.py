@@ -95,8 +95,9 @@ def _earlier(path: str, result: dict) -> dict:
             old = json.load(f)
     except (OSError, ValueError):
         return {}
-    same = all(old.get(k) == result[k] for k in ("task", "steps")) and np.allclose(old.get("scale", []),
-                                                                                     result["scale"])
+    scale = np.asarray(old.get("scale", []), np.float64)
+    same = (all(old.get(k) == result[k] for k in ("task", "steps")) and scale.shape == np.shape(result["scale"])
+            and np.allclose(scale, result["scale"]))
     if not same:
         return {}
     return {v: r if isinstance(r, dict) else {"stamp": {k: old.get(k) for k in ("date", "jax", "device", "commit")},
