@@ -137,7 +137,7 @@ def main(argv=None) -> int:
     print(f"| variant | env steps | worker entropy | disc loss (chance {result['chance_disc_loss']:.2f}) |")
     print("|---|---|---|---|")
     for v, ran in result["variants"].items():
-        rows = ran["rows"] if isinstance(ran, dict) else ran
+        rows = ran["rows"]
         if rows:
             last = rows[-1]
             print(f"| {v} | {last['env_steps']} | {last['worker_entropy']:.2f} | {last['disc_loss']:.2f} |")

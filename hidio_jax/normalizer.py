@@ -39,8 +39,11 @@ def init(size: int) -> ObsStats:
     return ObsStats(jnp.zeros((), jnp.float32), jnp.zeros(size, jnp.float32), jnp.zeros(size, jnp.float32))
 
 
-def update(stats: ObsStats, x: jax.Array, axis_name: str | None = None) -> ObsStats:
-    """The statistics with the batch x [..., obs] added (summed over `axis_name`'s devices where given)."""
+def update(stats: ObsStats | None, x: jax.Array, axis_name: str | None = None) -> ObsStats | None:
+    """The statistics with the batch x [..., obs] added (summed over `axis_name`'s devices where given); None
+    (normalisation off) stays None."""
+    if stats is None:
+        return None
     x = x.reshape(-1, x.shape[-1]).astype(jnp.float32)
     n_b = psum(jnp.asarray(x.shape[0], jnp.float32), axis_name)
     mean_b = psum(jnp.sum(x, 0), axis_name) / n_b
@@ -62,3 +65,13 @@ def normalize(stats: ObsStats | None, x: jax.Array) -> jax.Array:
     if stats is None:
         return x
     return jnp.where(stats.count > 0, jnp.clip((x - stats.mean) / std(stats), -CLIP, CLIP), x)
+
+
+def normalize_transitions(stats: ObsStats | None, batch: dict) -> dict:
+    """A replay batch with its "obs" and "next_obs" normalised, the rest as it is."""
+    return {**batch, "obs": normalize(stats, batch["obs"]), "next_obs": normalize(stats, batch["next_obs"])}
+
+
+def in_policy(stats: ObsStats | None) -> dict:
+    """The policy params' entry for the statistics: {"obs_norm": stats}, or nothing with them off."""
+    return {} if stats is None else {"obs_norm": stats}

@@ -3,7 +3,8 @@
 #   source scripts/device_prelude.sh && bash scripts/gpu_flags.sh [loop bench flags]
 # BUDGET_S: seconds the whole command may take (default 560); LOOP_S: the loop bench's share (default half);
 # FLAG_SETS (default "prelude graphs xla_default"; also graphs_body); ENVS=0 skips the env step; VARIANTS
-# (default "streams flat no_presample"; also "fused"): the learner with the critic and HIDIO's scheduler on streams of their own
+# (default "streams flat no_presample"; also "fused"): the learner with the critic and HIDIO's scheduler on
+# streams of their own
 # (sac.critic_stream=1 hidio.scheduler_stream=2), sac.flat_optimizer / sac.fused_update on, or loop.presample off
 # (the prelude's flags).
 # Everything lands in $OUT/perf.tgz. A short one (machines here are often taken back mid-call, and a call taken

@@ -44,7 +44,7 @@ class StatsTest(chex.TestCase):
 
     def test_off_and_unseen_are_the_identity(self):
         x = jnp.asarray([[4.0, -7.0]])
-        assert normalizer.normalize(None, x) is x
+        assert normalizer.normalize(None, x) is x and normalizer.update(None, x) is None
         np.testing.assert_array_equal(normalizer.normalize(normalizer.init(2), 10 * x), 10 * x)  # count 0: unclipped
 
 
@@ -85,7 +85,8 @@ def test_hidio_reads_the_normalised_observation_everywhere():
     np.testing.assert_array_equal(c.start_obs, obs)
 
     # Learning: the discriminator, the worker and the scheduler train on the normalised windows and transitions.
-    replay = agent.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], records), T := 10), records)
+    T = records["obs"].shape[0]
+    replay = agent.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], records), T), records)
     sample = agent.sample(state, replay, jax.random.PRNGKey(2))
     new, m = jax.jit(agent.learn)(state, sample, jax.random.PRNGKey(3))
     scaled = {**sample, "window": _scaled(sample["window"], state.obs_norm),
@@ -94,7 +95,6 @@ def test_hidio_reads_the_normalised_observation_everywhere():
     chex.assert_trees_all_close(new.replace(obs_norm=None), new0, rtol=1e-5, atol=1e-6)
     chex.assert_trees_all_close(m, m0, rtol=1e-5, atol=1e-6)
     chex.assert_trees_all_equal(new.obs_norm, state.obs_norm)  # learning leaves the statistics alone
-    assert T == records["obs"].shape[0]
 
     # The discriminator outside learning (recognise) reads a raw sub-trajectory as learning reads its window,
     # zero padding included (state_concat reads every slot).
@@ -110,7 +110,7 @@ def test_hidio_reads_the_normalised_observation_everywhere():
 
     # The rollout's records, raw, are what the statistics take in; the policy carries them.
     grown = agent.update_obs_stats(state, records)
-    assert float(grown.obs_norm.count) == float(state.obs_norm.count) + records["obs"].shape[0] * 2
+    assert float(grown.obs_norm.count) == float(state.obs_norm.count) + T * 2
     assert set(agent.policy_params(state)) == {"scheduler", "worker", "obs_norm"}
     assert set(plain_agent.policy_params(plain)) == {"scheduler", "worker"}
     back = agent.with_policy(agent.init(jax.random.PRNGKey(9)), agent.policy_params(state))

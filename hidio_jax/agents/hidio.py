@@ -259,8 +259,6 @@ class HIDIOAgent:
 
     def update_obs_stats(self, state: HIDIOState, records) -> HIDIOState:
         """The observation statistics with a rollout's records [T, N, ...] added (a no-op with them off)."""
-        if state.obs_norm is None:
-            return state
         return state.replace(obs_norm=normalizer.update(state.obs_norm, records["obs"], self.axis_name))
 
     # --- replay -------------------------------------------------------------------------------------------------
@@ -342,9 +340,8 @@ class HIDIOAgent:
         k_next, k_wu, k_su = jax.random.split(key, 3)
         hypers = state.hypers
         # The replay holds raw observations: read here at the statistics of the moment.
-        norm = lambda d: {**d, "obs": normalizer.normalize(state.obs_norm, d["obs"]),  # noqa: E731
-                          "next_obs": normalizer.normalize(state.obs_norm, d["next_obs"])}
-        window, sb = norm(sample["window"]), norm(sample["options"])
+        window = normalizer.normalize_transitions(state.obs_norm, sample["window"])
+        sb = normalizer.normalize_transitions(state.obs_norm, sample["options"])
         # First in program order, so that with scheduler_stream its stream starts before the worker's work.
         sched_batch = Batch(sb["obs"], sb["option"], sb["reward"], sb["discount"], sb["next_obs"])
 
@@ -382,7 +379,7 @@ class HIDIOAgent:
     def policy_params(self, state: HIDIOState):
         """What acting needs: both actors, and the observation statistics where they are on."""
         return {"scheduler": state.scheduler.actor_params, "worker": state.worker.actor_params,
-                **({} if state.obs_norm is None else {"obs_norm": state.obs_norm})}
+                **normalizer.in_policy(state.obs_norm)}
 
     def with_policy(self, state: HIDIOState, policy) -> HIDIOState:
         return state.replace(scheduler=state.scheduler.replace(actor_params=policy["scheduler"]),

@@ -62,8 +62,6 @@ class SACAgent:
 
     def update_obs_stats(self, state: SACState, records) -> SACState:
         """The observation statistics with a rollout's records [T, N, ...] added (a no-op with them off)."""
-        if state.obs_norm is None:
-            return state
         return state.replace(obs_norm=normalizer.update(state.obs_norm, records["obs"], self.learner.axis_name))
 
     def init_replay(self, record, rows: int) -> rb.Replay:
@@ -80,9 +78,8 @@ class SACAgent:
         return rb.sample(replay, key, self.batch_size)
 
     def learn(self, state: SACState, s, key: jax.Array):
-        norm = lambda x: normalizer.normalize(state.obs_norm, x)  # noqa: E731
-        batch = Batch(norm(s["obs"]), s["action"], s["reward"], self.gamma * (1.0 - s["termination"]),
-                      norm(s["next_obs"]))
+        s = normalizer.normalize_transitions(state.obs_norm, s)  # the replay holds raw observations
+        batch = Batch(s["obs"], s["action"], s["reward"], self.gamma * (1.0 - s["termination"]), s["next_obs"])
         return self.learner.update(state, batch, key)
 
     def update(self, state: SACState, replay: rb.Replay, key: jax.Array):
@@ -91,7 +88,7 @@ class SACAgent:
 
     def policy_params(self, state: SACState):
         """What acting needs: the actor, and the observation statistics where they are on."""
-        return {"actor": state.actor_params, **({} if state.obs_norm is None else {"obs_norm": state.obs_norm})}
+        return {"actor": state.actor_params, **normalizer.in_policy(state.obs_norm)}
 
     def with_policy(self, state: SACState, policy) -> SACState:
         return state.replace(actor_params=policy["actor"], obs_norm=policy.get("obs_norm", state.obs_norm))
