@@ -1,9 +1,11 @@
 """The benchmarks' own logic, on the CPU: experiments/bench/profile.py's reading of a profiler trace (device events
 picked out, busy time as the union of overlapping kernels, per-unit normalisation, a real trace of a scanned
-program) and experiments/bench/loop.py's headline, built from the rows of several commands."""
+program), experiments/bench/loop.py's headline, built from the rows of several commands, and wall_check's
+corner geometry."""
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from experiments.bench import loop, profile
@@ -131,3 +133,18 @@ def test_results_name_the_commit_they_measured(monkeypatch):
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout: the commit comes from $HIDIO_JAX_COMMIT alone")
     assert common.commit() in (head, head + "+")
+
+
+def test_wall_check_corners_and_bad_arguments(capsys):
+    """The corner geometry the wall check measures with (no MJX: its rollouts are in test_envs), and its refusals."""
+    from experiments.bench import wall_check
+
+    # At the origin facing +x the rear corners are 5.3775 m inside the back wall; backed 6 m they are 0.6225 m past.
+    np.testing.assert_allclose(wall_check.corner_penetration(np.array([[0.0, 0.0, 0.0], [-6.0, 0.0, 0.0]])),
+                               [0.0, 6.3225 - 5.7], atol=1e-6)
+    # Turned by 90 degrees at y = 5.6, the chassis' rear corners point at -y and its front at +y: 0.0225 m past.
+    np.testing.assert_allclose(wall_check.corner_penetration(np.array([0.0, 5.6, np.pi / 2])), 0.0225, atol=1e-6)
+    for bad, word in ((["--steps", "0"], "--steps"), (["--speed-batch", "-1"], "--speed-batch")):
+        with pytest.raises(SystemExit):
+            wall_check.main(bad)
+        assert word in capsys.readouterr().err

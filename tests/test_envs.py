@@ -160,3 +160,16 @@ def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
     for k in ref:
         err = float(np.max(np.abs(ours[k] - ref[k])))
         assert err < bound[k], f"{name} {k}: drift {err:.4f} over 10 steps"
+
+
+def test_robot_stays_out_of_the_walls():
+    """Driven into GoalTask's walls from six poses (experiments/bench/wall_check.py; KickBall has the same robot,
+    walls and contact pairs), no chassis corner gets 0.3 m past a wall (0.19-0.22 m measured at full speed, the
+    walls being soft against the implicitly integrated servos). Before the bumper spheres MJX put it 1.85 m past:
+    its box-plane contact keeps only the corners within 1 mm of the deepest, so a slightly turned chassis met
+    the wall at one edge."""
+    from experiments.bench.wall_check import check
+
+    depth = check("goal_task", steps=40)
+    assert min(depth.values()) > 0.0, f"a case never reached a wall: {depth}"
+    assert max(depth.values()) < 0.3, depth
