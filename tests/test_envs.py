@@ -163,13 +163,18 @@ def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
 
 
 def test_robot_stays_out_of_the_walls():
-    """Driven into GoalTask's walls from six poses (experiments/bench/wall_check.py; KickBall has the same robot,
-    walls and contact pairs), no chassis corner gets 0.3 m past a wall (0.19-0.22 m measured at full speed, the
-    walls being soft against the implicitly integrated servos). Before the bumper spheres MJX put it 1.85 m past:
-    its box-plane contact keeps only the corners within 1 mm of the deepest, so a slightly turned chassis met
-    the wall at one edge."""
-    from experiments.bench.wall_check import check
+    """KickBall's shared rollout with slots that hold arcs into the side walls at full speed (the same robot,
+    walls and contact pairs as GoalTask's; experiments/bench/wall_check.py drives both from eight poses): no
+    chassis corner gets 0.5 m past a wall. Measured: 0.19-0.41 m, the walls being soft against the implicitly
+    integrated servos; before the bumper spheres, 1.25-1.43 m on these slots. MJX's box-plane contact keeps only
+    the corners within 1 mm of the deepest, so a slightly turned chassis met the wall at one edge."""
+    from experiments.bench.wall_check import corner_penetration
 
-    depth = check("goal_task", steps=40)
-    assert min(depth.values()) > 0.0, f"a case never reached a wall: {depth}"
-    assert max(depth.values()) < 0.3, depth
+    env = envs_mjx.make("kick_ball")
+    arcs = np.array([[1.0, 0.95], [0.95, 1.0], [1.0, 0.9], [0.9, 1.0], [-1.0, -0.95], [-0.95, -1.0]], np.float32)
+    acts = np.zeros((steps_for(env), N_ENVS, 2), np.float32)
+    acts[:, : len(arcs)] = arcs
+    _, _, traj = rollout("kick_ball", jax.random.PRNGKey(11), jnp.asarray(acts))
+    depth = corner_penetration(np.asarray(traj["qpos"])[:, : len(arcs), :3]).max(axis=0)
+    assert np.sum(depth > 0) >= 4, f"fewer than 4 of the arcs reached a wall: {depth}"
+    assert depth.max() < 0.5, depth

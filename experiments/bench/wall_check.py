@@ -1,14 +1,14 @@
 """How far the diff-drive robot gets past the arena's walls when it is driven into them (GoalTask, KickBall).
 
-    python -m experiments.bench.wall_check [--tasks goal_task,kick_ball] [--steps 100] [--speed-batch 256]
+    python -m experiments.bench.wall_check [--tasks goal_task,kick_ball] [--steps 200] [--speed-batch 256]
 
 Each case puts the robot at a pose and holds one action for `steps` control steps, through the MJX env's own
 physics; the distractors and the ball are moved out of the way, so that only the walls (and KickBall's gate) are
 in play. All cases of a task run vmapped in one program. Reported per case: the deepest any chassis corner got
 past a wall's plane, in m (0 when it never touched one), under the task's settings and, as the peer, under a
 physics step of half the length (STEP_VARIANTS), with each one's env steps/s at --speed-batch envs (the price of
-the shorter step; 0 skips it). Writes experiments/results/wall_check.json and prints a table; tests/test_envs.py
-runs the same cases, fewer steps.
+the shorter step; 0 skips it). Writes experiments/results/wall_check.json and prints a table.
+tests/test_envs.py holds arcs into the walls in KickBall's shared test rollout.
 """
 
 from __future__ import annotations
@@ -40,6 +40,10 @@ CASES = (
     ("forward into the corner", (0.0, 0.0, 2.4), (1.0, 1.0)),
     ("back into a side wall in an arc", (0.0, 5.1, -np.pi / 2), (-1.0, -0.6)),
     ("turning into a side wall", (-2.0, 5.2, 0.0), (0.6, 1.0)),
+    # Held arcs from the start that end pressed against a side wall: the servos keep forcing the robot along its
+    # circle, the deepest case.
+    ("an arc held into a side wall", (0.0, 0.0, 0.0), (1.0, 0.9)),
+    ("an arc held backwards into a side wall", (0.0, 0.0, 0.0), (-1.0, -0.95)),
 )
 
 
@@ -77,7 +81,7 @@ def wall_rollouts(env, starts: np.ndarray, actions: np.ndarray, steps: int) -> n
     return np.asarray(run(jnp.asarray(starts, jnp.float32), jnp.asarray(actions, jnp.float32)))
 
 
-def check(name: str, steps: int = 100, cases=CASES, **overrides) -> dict[str, float]:
+def check(name: str, steps: int = 200, cases=CASES, **overrides) -> dict[str, float]:
     """Each case's deepest penetration past a wall over `steps` control steps, in m (overrides: env config)."""
     env = envs_mjx.make(name, **overrides)
     starts = np.array([c[1] for c in cases], np.float32)
@@ -90,7 +94,7 @@ def check(name: str, steps: int = 100, cases=CASES, **overrides) -> dict[str, fl
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", default="goal_task,kick_ball")
-    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--steps", type=int, default=200)
     p.add_argument("--speed-batch", type=int, default=256, help="envs for the env steps/s of each variant; 0 skips")
     args = p.parse_args(argv)
     if args.steps < 1:
