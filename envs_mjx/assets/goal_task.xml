@@ -32,18 +32,7 @@
     <body name="distractor4" mocap="true" pos="0 -3 0"><geom name="distractor4" class="distractor"/></body>
   </worldbody>
   <contact>
-    <pair geom1="bumper_rear_left" geom2="wall_back" condim="1"/>
-    <pair geom1="bumper_rear_right" geom2="wall_back" condim="1"/>
-    <pair geom1="bumper_front_left" geom2="wall_back" condim="1"/>
-    <pair geom1="bumper_front_right" geom2="wall_back" condim="1"/>
-    <pair geom1="bumper_rear_left" geom2="wall_left" condim="1"/>
-    <pair geom1="bumper_rear_right" geom2="wall_left" condim="1"/>
-    <pair geom1="bumper_front_left" geom2="wall_left" condim="1"/>
-    <pair geom1="bumper_front_right" geom2="wall_left" condim="1"/>
-    <pair geom1="bumper_rear_left" geom2="wall_right" condim="1"/>
-    <pair geom1="bumper_rear_right" geom2="wall_right" condim="1"/>
-    <pair geom1="bumper_front_left" geom2="wall_right" condim="1"/>
-    <pair geom1="bumper_front_right" geom2="wall_right" condim="1"/>
+    <include file="pioneer_wall_pairs.xml"/>
     <pair geom1="chassis" geom2="distractor0" condim="1"/>
     <pair geom1="chassis" geom2="distractor1" condim="1"/>
     <pair geom1="chassis" geom2="distractor2" condim="1"/>

@@ -14,18 +14,32 @@ tests/test_envs.py holds arcs into the walls in KickBall's shared test rollout.
 from __future__ import annotations
 
 import argparse
+import os
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 import envs_mjx
+from envs_mjx.base import ASSETS, replace_config
 from experiments.bench.common import device_name, stamp, write_json
 from experiments.bench.envs import measure
 
-WALL = 5.7  # the walls' planes: x = -WALL, y = +-WALL (assets/goal_task.xml, kick_ball.xml)
-# Chassis corners in the robot frame: the box of assets/pioneer.xml, centred 0.1 behind the axle.
-CORNERS = np.array([[-0.3225, 0.1385], [-0.3225, -0.1385], [0.1225, 0.1385], [0.1225, -0.1385]], np.float32)
+
+def _geometry() -> tuple[float, np.ndarray]:
+    """The walls' distance from the origin (planes x = -WALL, y = +-WALL) and the chassis box's corners in the
+    robot frame, read from GoalTask's model (KickBall's walls and robot are the same)."""
+    m = mujoco.MjModel.from_xml_path(os.path.join(ASSETS, "goal_task.xml"))
+    wall = -float(m.geom("wall_back").pos[0])
+    if not (np.isclose(m.geom("wall_left").pos[1], wall) and np.isclose(m.geom("wall_right").pos[1], -wall)):
+        raise ValueError("corner_penetration assumes walls at x = -d and y = +-d; goal_task.xml's are not")
+    box = m.geom("chassis")
+    signs = np.array([[-1, 1], [-1, -1], [1, 1], [1, -1]])
+    return wall, (box.pos[:2] + signs * box.size[:2]).astype(np.float32)
+
+
+WALL, CORNERS = _geometry()
 
 # The peer: the same 10 Hz control with a 12.5 ms physics step. implicitfast integrates the stiff servos' damping,
 # which the constraint solver does not see, so a wall pushes back on a robot that is in effect 1 + h kv / m times
@@ -106,10 +120,10 @@ def main(argv=None):
     for name in names:
         results[name] = {}
         for variant, overrides in STEP_VARIANTS.items():
-            env = envs_mjx.make(name, **overrides)
+            config = replace_config(envs_mjx.config_class(name)(), overrides)
             r = results[name][variant] = {
                 "penetration_m": check(name, args.steps, **overrides),
-                "physics": {f: getattr(env.config, f) for f in ("timestep", "n_substeps", "integrator")}}
+                "physics": {f: getattr(config, f) for f in ("timestep", "n_substeps", "integrator")}}
             if args.speed_batch:
                 r["env_steps_per_s"] = measure(name, args.speed_batch, args.steps, **overrides)["env_steps_per_s"]
     command = (f"python -m experiments.bench.wall_check --tasks {args.tasks} --steps {args.steps} "

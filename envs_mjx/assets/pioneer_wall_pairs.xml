@@ -1,0 +1,16 @@
+<!-- The robot's contacts with the three walls (wall_back, wall_left, wall_right) of GoalTask and KickBall, included
+     inside their <contact>: the bumper spheres of pioneer.xml meet the walls, not the chassis box (why: there). -->
+<mujoco>
+  <pair geom1="bumper_rear_left" geom2="wall_back" condim="1"/>
+  <pair geom1="bumper_rear_right" geom2="wall_back" condim="1"/>
+  <pair geom1="bumper_front_left" geom2="wall_back" condim="1"/>
+  <pair geom1="bumper_front_right" geom2="wall_back" condim="1"/>
+  <pair geom1="bumper_rear_left" geom2="wall_left" condim="1"/>
+  <pair geom1="bumper_rear_right" geom2="wall_left" condim="1"/>
+  <pair geom1="bumper_front_left" geom2="wall_left" condim="1"/>
+  <pair geom1="bumper_front_right" geom2="wall_left" condim="1"/>
+  <pair geom1="bumper_rear_left" geom2="wall_right" condim="1"/>
+  <pair geom1="bumper_rear_right" geom2="wall_right" condim="1"/>
+  <pair geom1="bumper_front_left" geom2="wall_right" condim="1"/>
+  <pair geom1="bumper_front_right" geom2="wall_right" condim="1"/>
+</mujoco>
