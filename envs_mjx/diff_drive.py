@@ -19,8 +19,13 @@ from envs_mjx.base import MjxEnv, TaskConfig
 
 @dataclasses.dataclass(frozen=True)
 class DiffDriveConfig(TaskConfig):
-    timestep: float = 0.025
-    n_substeps: int = 4  # control at 10 Hz
+    # Control at 10 Hz. The physics step is 12.5 ms, not 25: implicitfast integrates the servos' damping, which
+    # the constraint solver does not see, so contacts push back on a robot 1 + h kv / m times heavier than it is
+    # (5.4x along the drive, 45x along the grip at 25 ms). At 25 ms the robot sank up to 0.39 m into a wall and
+    # drove straight through a distractor at full speed; at 12.5 ms, 0.10 m and 0.09 m at most
+    # (experiments/bench/wall_check.py), for about twice the physics.
+    timestep: float = 0.0125
+    n_substeps: int = 8
     integrator: str = "implicitfast"  # the servos are stiff: their damping must be integrated implicitly
     iterations: int = 4
     ls_iterations: int = 4

@@ -165,9 +165,10 @@ def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
 def test_robot_stays_out_of_the_walls():
     """KickBall's shared rollout with slots that hold arcs into the side walls at full speed (the same robot,
     walls and contact pairs as GoalTask's; experiments/bench/wall_check.py drives both from eight poses): no
-    chassis corner gets 0.5 m past a wall. Measured: 0.19-0.41 m, the walls being soft against the implicitly
-    integrated servos; before the bumper spheres, 1.25-1.43 m on these slots. MJX's box-plane contact keeps only
-    the corners within 1 mm of the deepest, so a slightly turned chassis met the wall at one edge."""
+    chassis corner gets 0.15 m past a wall. The bound tells the shipped 12.5 ms physics step from the 25 ms one,
+    whose walls were soft against the implicitly integrated servos: 0.19-0.41 m on these slots (2026-12-14), and
+    before the bumper spheres 1.25-1.43 m (MJX's box-plane contact keeps only the corners within 1 mm of the
+    deepest, so a slightly turned chassis met the wall at one edge)."""
     from experiments.bench.wall_check import corner_penetration
 
     env = envs_mjx.make("kick_ball")
@@ -177,4 +178,38 @@ def test_robot_stays_out_of_the_walls():
     _, _, traj = rollout("kick_ball", jax.random.PRNGKey(11), jnp.asarray(acts))
     depth = corner_penetration(np.asarray(traj["qpos"])[:, : len(arcs), :3]).max(axis=0)
     assert np.sum(depth > 0) >= 4, f"fewer than 4 of the arcs reached a wall: {depth}"
-    assert depth.max() < 0.5, depth
+    assert depth.max() < 0.15, depth
+
+
+@pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
+def test_robot_does_not_drive_through_a_distractor(name):
+    """wall_check's distractor cases (one distractor 2 m ahead or behind, held full-speed drives) in C MuJoCo under
+    the task's own physics settings, which MJX matched on every case (experiments/results/wall_check.json; the
+    MJX rollouts are the benchmark's, to keep this test free of a compile). The sphere's centre never gets inside
+    the chassis box, and it gets at most 0.12 m in: 0.04-0.09 m measured at the 12.5 ms step, where the 25 ms step
+    drove through it in five of the six cases (overlap 0.19-0.29 m)."""
+    import mujoco
+
+    from envs_mjx.base import load_model
+    from experiments.bench.wall_check import DISTRACTOR_CASES, DISTRACTOR_RADIUS, chassis_distance, distractor_placement
+
+    env = envs_mjx.make(name)
+    model = load_model(env.xml_name, env.config)
+    first = env.mocap_id(env.distractor_bodies[0])
+    starts = np.array([c[1] for c in DISTRACTOR_CASES], np.float32)
+    placed = distractor_placement(starts, np.array([c[3] for c in DISTRACTOR_CASES], np.float32))
+    for (case, _, action, _), start, xy in zip(DISTRACTOR_CASES, starts, placed, strict=True):
+        data = mujoco.MjData(model)
+        data.mocap_pos[:, :2] += 100.0
+        data.mocap_pos[first, :2] = xy
+        if model.nq > 3:
+            data.qpos[3:5] += 100.0  # KickBall's ball out of the way
+        data.qpos[:3] = start
+        data.ctrl[:] = np.asarray(env._ctrl(jnp.asarray(action)))
+        poses = []
+        for _ in range(60):
+            mujoco.mj_step(model, data, env.config.n_substeps)
+            poses.append(data.qpos[:3].copy())
+        gap = chassis_distance(np.array(poses), xy[None]).min()
+        assert gap > 0, f"{name}, {case}: drove through the distractor (its centre {-gap:.3f} m inside the chassis)"
+        assert DISTRACTOR_RADIUS - gap < 0.12, f"{name}, {case}: {DISTRACTOR_RADIUS - gap:.3f} m into the distractor"

@@ -1,14 +1,18 @@
-"""How far the diff-drive robot gets past the arena's walls when it is driven into them (GoalTask, KickBall).
+"""How far the diff-drive robot gets into the arena's walls and into a distractor when it is driven at them
+(GoalTask, KickBall).
 
     python -m experiments.bench.wall_check [--tasks goal_task,kick_ball] [--steps 200] [--speed-batch 256]
 
 Each case puts the robot at a pose and holds one action for `steps` control steps, through the MJX env's own
-physics; the distractors and the ball are moved out of the way, so that only the walls (and KickBall's gate) are
-in play. All cases of a task run vmapped in one program. Reported per case: the deepest any chassis corner got
-past a wall's plane, in m (0 when it never touched one), under the task's settings and, as the peer, under a
-physics step of half the length (STEP_VARIANTS), with each one's env steps/s at --speed-batch envs (the price of
-the shorter step; 0 skips it). Writes experiments/results/wall_check.json and prints a table.
-tests/test_envs.py holds arcs into the walls in KickBall's shared test rollout.
+physics. Wall cases move the distractors and the ball out of the way, so that only the walls (and KickBall's gate)
+are in play; distractor cases put one distractor on the robot's path, 2 m ahead (or behind), and move the rest away.
+All cases of a task run vmapped in one program. Reported per case: for a wall, the deepest any chassis corner got
+past its plane; for a distractor, the deepest the sphere got into the chassis box, and whether its centre got
+inside the box (the robot drove through it). Both in m, 0 when it never touched. Under the task's settings and, as
+the peer, under the 25 ms physics step shipped before 2026-12-16 (STEP_VARIANTS), with each one's env steps/s at
+--speed-batch envs (the price of the shorter step; 0 skips it). Writes experiments/results/wall_check.json and
+prints a table. tests/test_envs.py holds arcs into the walls in KickBall's shared test rollout and drives into a
+distractor in C MuJoCo under the task's physics.
 """
 
 from __future__ import annotations
@@ -27,24 +31,26 @@ from experiments.bench.common import device_name, stamp, write_json
 from experiments.bench.envs import measure
 
 
-def _geometry() -> tuple[float, np.ndarray]:
-    """The walls' distance from the origin (planes x = -WALL, y = +-WALL) and the chassis box's corners in the
-    robot frame, read from GoalTask's model (KickBall's walls and robot are the same)."""
+def _geometry() -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Read from GoalTask's model (KickBall's walls, robot and distractors are the same): the walls' distance from
+    the origin (planes x = -WALL, y = +-WALL), the chassis box's corners, centre and half-extents in the robot
+    frame (xy), and a distractor's radius."""
     m = mujoco.MjModel.from_xml_path(os.path.join(ASSETS, "goal_task.xml"))
     wall = -float(m.geom("wall_back").pos[0])
     if not (np.isclose(m.geom("wall_left").pos[1], wall) and np.isclose(m.geom("wall_right").pos[1], -wall)):
         raise ValueError("corner_penetration assumes walls at x = -d and y = +-d; goal_task.xml's are not")
     box = m.geom("chassis")
     signs = np.array([[-1, 1], [-1, -1], [1, 1], [1, -1]])
-    return wall, (box.pos[:2] + signs * box.size[:2]).astype(np.float32)
+    centre, half = box.pos[:2].astype(np.float32), box.size[:2].astype(np.float32)
+    return wall, (centre + signs * half).astype(np.float32), centre, half, float(m.geom("distractor0").size[0])
 
 
-WALL, CORNERS = _geometry()
+WALL, CORNERS, BOX_CENTRE, BOX_HALF, DISTRACTOR_RADIUS = _geometry()
 
-# The peer: the same 10 Hz control with a 12.5 ms physics step. implicitfast integrates the stiff servos' damping,
-# which the constraint solver does not see, so a wall pushes back on a robot that is in effect 1 + h kv / m times
-# heavier along each servo (5.4x drive, 45x grip at 25 ms): halving h stiffens the walls, at twice the physics.
-STEP_VARIANTS = {"as configured": {}, "12.5 ms step": {"timestep": 0.0125, "n_substeps": 8}}
+# The peer: the same 10 Hz control with the 25 ms physics step the diff-drive tasks had before 2026-12-16.
+# implicitfast integrates the stiff servos' damping, which the constraint solver does not see, so a contact pushes
+# back on a robot that is in effect 1 + h kv / m times heavier along each servo (at 25 ms 5.4x drive, 45x grip).
+STEP_VARIANTS = {"as configured": {}, "25 ms step": {"timestep": 0.025, "n_substeps": 4}}
 
 # (name, start (x, y, yaw), action (left, right)). The side cases use the wall at y = +WALL, clear of the gate.
 CASES = (
@@ -61,6 +67,25 @@ CASES = (
 )
 
 
+# (name, start (x, y, yaw), action (left, right), distractor offset from the start in the robot's frame (ahead,
+# left)). Full speed is 3.3 m/s: the sphere's centre must not get inside the chassis box.
+DISTRACTOR_CASES = (
+    ("head-on, full speed", (0.0, 0.0, 0.0), (1.0, 1.0), (2.0, 0.0)),
+    ("head-on, half speed", (0.0, 0.0, 0.0), (0.5, 0.5), (2.0, 0.0)),
+    ("backing into it, full speed", (0.0, 0.0, 0.0), (-1.0, -1.0), (-2.0, 0.0)),
+    ("full speed, 0.1 m off the path", (0.0, 0.0, 0.7), (1.0, 1.0), (2.0, 0.1)),
+    ("full speed in an arc", (0.0, 0.0, 0.0), (1.0, 0.9), (2.0, 0.3)),
+    ("backing, 0.1 m off the path", (0.0, 0.0, 0.7), (-1.0, -1.0), (-2.0, -0.1)),
+)
+
+
+def _to_robot_frame(qpos_xyyaw: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x, y, yaw = qpos_xyyaw[..., 0], qpos_xyyaw[..., 1], qpos_xyyaw[..., 2]
+    dx, dy = xy[..., 0] - x, xy[..., 1] - y
+    c, s = np.cos(yaw), np.sin(yaw)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
 def corner_penetration(qpos_xyyaw: np.ndarray) -> np.ndarray:
     """(..., 3) robot poses -> (...) the deepest any chassis corner is past a wall's plane (>= 0)."""
     x, y, yaw = qpos_xyyaw[..., 0:1], qpos_xyyaw[..., 1:2], qpos_xyyaw[..., 2:3]
@@ -71,17 +96,39 @@ def corner_penetration(qpos_xyyaw: np.ndarray) -> np.ndarray:
     return np.maximum(np.max(past, axis=-1), 0.0)
 
 
-def wall_rollouts(env, starts: np.ndarray, actions: np.ndarray, steps: int) -> np.ndarray:
-    """Robot poses (steps, cases, 3) for each case's start pose and held action, through env's physics."""
+def chassis_distance(qpos_xyyaw: np.ndarray, point_xy: np.ndarray) -> np.ndarray:
+    """(..., 3) robot poses, (..., 2) points -> (...) the signed distance from each point to the chassis box in
+    the plane (negative inside)."""
+    px, py = _to_robot_frame(qpos_xyyaw, point_xy)
+    qx = np.abs(px - BOX_CENTRE[0]) - BOX_HALF[0]
+    qy = np.abs(py - BOX_CENTRE[1]) - BOX_HALF[1]
+    outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
+    return outside + np.minimum(np.maximum(qx, qy), 0.0)
+
+
+def distractor_placement(start: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """(cases, 3) start poses, (cases, 2) offsets (ahead, left) in the start's frame -> (cases, 2) world xy."""
+    c, s = np.cos(start[:, 2]), np.sin(start[:, 2])
+    return start[:, :2] + np.stack([c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1]], -1)
+
+
+def wall_rollouts(env, starts: np.ndarray, actions: np.ndarray, steps: int,
+                  distractor_xy: np.ndarray | None = None) -> np.ndarray:
+    """Robot poses (steps, cases, 3) for each case's start pose and held action, through env's physics; with
+    distractor_xy (cases, 2) the env's first distractor stands there in each case."""
     data0 = env.reset(jax.random.PRNGKey(0)).pipeline_state
     # Everything but the robot out of reach: distractors (mocap) and, in KickBall, the ball's free joint.
     far = data0.mocap_pos.at[:, :2].add(100.0)
     qpos_rest = data0.qpos.at[3:5].add(100.0) if env.mj_model.nq > 3 else data0.qpos
+    first = env.mocap_id(env.distractor_bodies[0])
+    if distractor_xy is None:
+        distractor_xy = np.asarray(far[first, :2])[None].repeat(len(starts), 0)
 
     @jax.jit
-    def run(starts, actions):
-        def one(start, action):
-            data = data0.replace(qpos=qpos_rest.at[:3].set(start), qvel=jnp.zeros_like(data0.qvel), mocap_pos=far)
+    def run(starts, actions, distractor_xy):
+        def one(start, action, xy):
+            mocap = far.at[first, :2].set(xy)
+            data = data0.replace(qpos=qpos_rest.at[:3].set(start), qvel=jnp.zeros_like(data0.qvel), mocap_pos=mocap)
             ctrl = env._ctrl(action)
 
             def body(d, _):
@@ -90,19 +137,27 @@ def wall_rollouts(env, starts: np.ndarray, actions: np.ndarray, steps: int) -> n
 
             return jax.lax.scan(body, data, None, length=steps)[1]
 
-        return jax.vmap(one, out_axes=1)(starts, actions)
+        return jax.vmap(one, out_axes=1)(starts, actions, distractor_xy)
 
-    return np.asarray(run(jnp.asarray(starts, jnp.float32), jnp.asarray(actions, jnp.float32)))
+    return np.asarray(run(*(jnp.asarray(a, jnp.float32) for a in (starts, actions, distractor_xy))))
 
 
-def check(name: str, steps: int = 200, cases=CASES, **overrides) -> dict[str, float]:
-    """Each case's deepest penetration past a wall over `steps` control steps, in m (overrides: env config)."""
+def check(name: str, steps: int = 200, **overrides) -> dict[str, dict]:
+    """Every case over `steps` control steps in one program (overrides: env config). walls: the deepest corner
+    past a wall per case, in m; distractors: per case the deepest overlap of the sphere and the chassis box in m,
+    and whether the sphere's centre got inside the box."""
     env = envs_mjx.make(name, **overrides)
-    starts = np.array([c[1] for c in cases], np.float32)
-    actions = np.array([c[2] for c in cases], np.float32)
-    poses = wall_rollouts(env, starts, actions, steps)
-    depth = corner_penetration(poses).max(axis=0)
-    return {c[0]: float(d) for c, d in zip(cases, depth, strict=True)}
+    far = np.full(2, 100.0, np.float32)
+    starts = np.array([c[1] for c in CASES + DISTRACTOR_CASES], np.float32)
+    actions = np.array([c[2] for c in CASES + DISTRACTOR_CASES], np.float32)
+    placed = distractor_placement(starts[len(CASES):], np.array([c[3] for c in DISTRACTOR_CASES], np.float32))
+    xy = np.concatenate([np.repeat(far[None], len(CASES), 0), placed])
+    poses = wall_rollouts(env, starts, actions, steps, xy)
+    walls = corner_penetration(poses[:, : len(CASES)]).max(axis=0)
+    gap = chassis_distance(poses[:, len(CASES):], placed[None]).min(axis=0)
+    return {"walls": {c[0]: float(d) for c, d in zip(CASES, walls, strict=True)},
+            "distractors": {c[0]: {"overlap_m": float(max(DISTRACTOR_RADIUS - g, 0.0)), "through": bool(g < 0)}
+                            for c, g in zip(DISTRACTOR_CASES, gap, strict=True)}}
 
 
 def main(argv=None):
@@ -122,7 +177,7 @@ def main(argv=None):
         for variant, overrides in STEP_VARIANTS.items():
             config = replace_config(envs_mjx.config_class(name)(), overrides)
             r = results[name][variant] = {
-                "penetration_m": check(name, args.steps, **overrides),
+                **check(name, args.steps, **overrides),
                 "physics": {f: getattr(config, f) for f in ("timestep", "n_substeps", "integrator")}}
             if args.speed_batch:
                 r["env_steps_per_s"] = measure(name, args.speed_batch, args.steps, **overrides)["env_steps_per_s"]
@@ -130,11 +185,15 @@ def main(argv=None):
                f"--speed-batch {args.speed_batch}")
     write_json("wall_check.json", {**stamp(), "device": device_name(), "steps": args.steps,
                                    "speed_batch": args.speed_batch, "command": command, "results": results})
-    print(f"\nDeepest chassis corner past a wall over {args.steps} control steps (m)")
     cols = [(n, v) for n in names for v in STEP_VARIANTS]
-    print(f"{'case':40s} " + " ".join(f"{n + ', ' + v:>26s}" for n, v in cols))
+    head = f"{'case':40s} " + " ".join(f"{n + ', ' + v:>26s}" for n, v in cols)
+    print(f"\nDeepest chassis corner past a wall over {args.steps} control steps (m)\n{head}")
     for case, *_ in CASES:
-        print(f"{case:40s} " + " ".join(f"{results[n][v]['penetration_m'][case]:26.3f}" for n, v in cols))
+        print(f"{case:40s} " + " ".join(f"{results[n][v]['walls'][case]:26.3f}" for n, v in cols))
+    print(f"\nDeepest a distractor got into the chassis (m; * its centre got inside: driven through)\n{head}")
+    for case, *_ in DISTRACTOR_CASES:
+        cells = (results[n][v]["distractors"][case] for n, v in cols)
+        print(f"{case:40s} " + " ".join(f"{c['overlap_m']:25.3f}{'*' if c['through'] else ' '}" for c in cells))
     if args.speed_batch:
         print(f"{f'env steps/s at {args.speed_batch} envs':40s} "
               + " ".join(f"{results[n][v]['env_steps_per_s']:26,.0f}" for n, v in cols))
