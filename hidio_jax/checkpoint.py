@@ -137,17 +137,22 @@ RUN_LENGTH_FIELDS = {"total_steps", "log_every", "iterations_per_call", "eval_ev
 
 
 def identity(cfg_dict: dict) -> dict:
-    return {**cfg_dict, "loop": {k: v for k, v in cfg_dict["loop"].items() if k not in RUN_LENGTH_FIELDS}}
+    """What a run computes: env_config stands for env_overrides (the same physics whichever defaults it came from)."""
+    out = {k: v for k, v in cfg_dict.items() if k != "env_overrides"}
+    return {**out, "loop": {k: v for k, v in cfg_dict["loop"].items() if k not in RUN_LENGTH_FIELDS}}
 
 
 def with_defaults(cfg_dict: dict) -> dict:
     """A saved config with the fields it lacks at their defaults: a run made before a field existed computed what
-    its default computes (a new field's default is the old behaviour), so it resumes under this code."""
+    its default computes (a new field's default is the old behaviour), so it resumes under this code. The task
+    config is the exception, whose defaults did change: a save's own, or its day's (config.saved_env_config)."""
     out = dict(cfg_dict)
     for name, cls in (("sac", config_lib.SACConfig), ("loop", config_lib.LoopConfig),
                       ("hidio", config_lib.HIDIOConfig)):
         if isinstance(out.get(name), dict):
             out[name] = {**dataclasses.asdict(cls()), **out[name]}
+    if "env" in out:  # the task config: recorded since 2026-12-16, before that the defaults of the day
+        out["env_config"] = config_lib.saved_env_config(out)
     return out
 
 

@@ -206,10 +206,37 @@ class ExperimentConfig:
         return self.loop.updates_per_iteration * self.sac.batch_size / collected
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The fields, and as "env_config" the whole task config they build (envs_mjx's defaults under
+        env_overrides): a saved run records the physics it ran with, not only what it changed."""
+        return {**dataclasses.asdict(self), "env_config": env_config(self.env, dict(self.env_overrides))}
 
     def hash(self) -> str:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+# What a run saved before 2026-12-16 ran with but did not record: saves then held only env_overrides, over the
+# task defaults of their day. The diff-drive tasks' physics step has since gone from 25 ms x 4 to 12.5 ms x 8.
+ENV_DEFAULTS_BEFORE_RECORDING: dict[str, dict[str, Any]] = {
+    "goal_task": {"timestep": 0.025, "n_substeps": 4},
+    "kick_ball": {"timestep": 0.025, "n_substeps": 4},
+}
+
+
+def env_config(env: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The task's whole config as a JSON-able dict: its defaults with `overrides` (validated)."""
+    from envs_mjx.base import replace_config
+
+    return json.loads(json.dumps(dataclasses.asdict(replace_config(envs_mjx.config_class(env)(), overrides))))
+
+
+def saved_env_config(d: dict) -> dict[str, Any]:
+    """The whole task config that a saved config (`to_dict`'s: config.json, a checkpoint's meta) ran with;
+    fields added to the task since it was saved at their defaults."""
+    name = envs_mjx.canonical_name(d["env"])
+    if "env_config" in d:
+        return {**env_config(name, {}), **d["env_config"]}
+    overrides = {k: v for k, v in d.get("env_overrides") or ()}
+    return env_config(name, {**ENV_DEFAULTS_BEFORE_RECORDING.get(name, {}), **overrides})
 
 
 # The authors' per-env settings (HIDIO.md section 7). Keys are dotted config paths. Pusher and Reacher share one
@@ -362,11 +389,16 @@ def _positive(cfg: Any, *names: str) -> None:
 
 
 def from_dict(d: dict) -> ExperimentConfig:
-    """Inverse of `to_dict` (for config.json in a run dir)."""
+    """Inverse of `to_dict` (for config.json in a run dir). Where the saved task config differs from today's
+    defaults (a default changed since, as the diff-drive tasks' physics step did), the difference becomes an
+    env override, so the run's env is the one it trained on."""
+    overrides = {k: v for k, v in d.get("env_overrides") or ()}
+    today = env_config(d["env"], {})
+    overrides.update({k: v for k, v in saved_env_config(d).items() if v != today.get(k)})
     return ExperimentConfig(
         env=d["env"], algo=d["algo"], sac=_section(SACConfig, d["sac"]), loop=_section(LoopConfig, d["loop"]),
         hidio=_section(HIDIOConfig, d["hidio"]),
-        env_overrides=tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in d.get("env_overrides", ())))
+        env_overrides=tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides.items())))
 
 
 def _section(cls, d: dict):

@@ -226,3 +226,26 @@ def test_a_saved_config_without_a_newer_field_compares_at_its_default():
     assert ckpt.config_differences(old, other.to_dict()) == [("loop.reset_every_step", False, True)]
     old["loop"]["no_such_field"] = 1  # a field this code does not know still shows
     assert ckpt.config_differences(old, cfg.to_dict()) == [("loop.no_such_field", 1, None)]
+
+
+def test_a_run_records_its_task_config_and_an_older_save_keeps_the_physics_of_its_day():
+    """Since 2026-12-16 a saved config holds the whole task config; a save from before holds only env_overrides,
+    over the defaults of its day, when GoalTask and KickBall stepped at 25 ms x 4 (now 12.5 ms x 8). Such a run
+    resumes and evaluates on the physics it trained on, and is refused as another config by a run on today's."""
+    cfg = config_lib.experiment_config("goal_task", "hidio", env_overrides={"distractor_penalty": 0.0})
+    saved = json.loads(json.dumps(cfg.to_dict()))
+    assert (saved["env_config"]["timestep"], saved["env_config"]["n_substeps"]) == (0.0125, 8)
+    assert saved["env_config"]["distractor_penalty"] == 0.0
+    assert config_lib.from_dict(saved) == cfg
+    old = {k: v for k, v in saved.items() if k != "env_config"}
+    back = config_lib.from_dict(old)
+    assert dict(back.env_overrides) == {"distractor_penalty": 0.0, "timestep": 0.025, "n_substeps": 4}
+    assert ckpt.config_differences(old, back.to_dict()) == []
+    meta = {"config": old, "dir": "runs/x/checkpoints", "step": 7}
+    with pytest.raises(ckpt.CheckpointError, match=r"env_config.n_substeps: checkpoint 4, requested 8; "
+                                                   r"env_config.timestep: checkpoint 0.025, requested 0.0125"):
+        ckpt.check_compatible(meta, cfg)
+    # A task whose defaults did not change: an old save is today's config.
+    arm = config_lib.experiment_config("pusher", "sac")
+    old_arm = {k: v for k, v in json.loads(json.dumps(arm.to_dict())).items() if k != "env_config"}
+    assert config_lib.from_dict(old_arm) == arm and ckpt.config_differences(old_arm, arm.to_dict()) == []

@@ -103,3 +103,17 @@ def test_time_to_target_is_the_first_eval_whose_seed_mean_reaches_it(tmp_path):
     assert driver.time_to_target(runs, 0.95) == {"env_steps_to_target": 200, "wall_clock_to_target_s": 21.0}
     assert driver.time_to_target(runs, 0.7) == {"env_steps_to_target": 100, "wall_clock_to_target_s": 11.0}
     assert driver.time_to_target(runs, 0.96) == {"env_steps_to_target": None, "wall_clock_to_target_s": None}
+
+
+def test_the_table_names_each_groups_physics_step_and_refuses_a_mix(tmp_path):
+    """A run's config.json gives its physics step: its recorded task config, or for a save from before that was
+    recorded (2026-12-16) the defaults of its day (GoalTask 25 ms x 4; now 12.5 ms x 8)."""
+    now = config_lib.experiment_config("goal_task", "sac").to_dict()
+    before = {k: v for k, v in now.items() if k != "env_config"}
+    for name, cfg in (("now", now), ("before", before)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "config.json").write_text(json.dumps(cfg))
+    assert driver.physics([str(tmp_path / "now")]) == "12.5 ms x 8"
+    assert driver.physics([str(tmp_path / "before")]) == "25 ms x 4"
+    with pytest.raises(ValueError, match=r"mix physics steps \['12.5 ms x 8', '25 ms x 4'\]"):
+        driver.physics([str(tmp_path / "now"), str(tmp_path / "before")])

@@ -115,6 +115,18 @@ def normalized(run_dirs: list[str]) -> bool:
     return flags.pop()
 
 
+def physics(run_dirs: list[str]) -> str:
+    """The runs' physics step, "<timestep> ms x <substeps>", from the task config their config.json recorded (or,
+    saved before it was recorded, the defaults of its day: hidio_jax.config.saved_env_config)."""
+    steps = set()
+    for d in run_dirs:
+        e = config_lib.saved_env_config(json.load(open(os.path.join(d, "config.json"))))
+        steps.add(f"{e['timestep'] * 1000:g} ms x {e['n_substeps']}")
+    if len(steps) > 1:
+        raise ValueError(f"runs {run_dirs} mix physics steps {sorted(steps)}; summarise them apart")
+    return steps.pop()
+
+
 def trained_on(run_dirs: list[str]) -> str | None:
     """The device the runs' group trained on, from their config.json (experiments/sweep.py writes it)."""
     for d in run_dirs:
@@ -147,7 +159,7 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
                        "seeds": len(done), "env_steps": int(min(f["env_steps"] for f in finals)),
                        "wall_clock_s": sum(progress(d)[1] for d in done) / len(done),
                        "eval_episodes": int(finals[0].get("eval_episodes", 0)), "card": on,
-                       "normalize_observations": normalized(done),
+                       "normalize_observations": normalized(done), "physics": physics(done),
                        "target": TARGET[task], **time_to_target(done, TARGET[task])}
     if per_method:
         c = {m: curves.method_curve(p) for m, p in per_method.items()}
@@ -183,19 +195,23 @@ def markdown(table: dict) -> str:
              "Settings: the paper's (HIDIO.md section 7) at one GPU's scale, `hidio_jax/config.py` ONE_GPU: 256 envs",
              "for Pusher and Reacher, 32 for GoalTask and KickBall, so a replay ratio of 32 (the reference's: 410 and",
              "102). 'obs': whether the networks read the observation normalised by running statistics",
-             "(sac.normalize_observations, `hidio_jax/config.py` TUNED) or raw, as the reference does.", "",
+             "(sac.normalize_observations, `hidio_jax/config.py` TUNED) or raw, as the reference does. 'physics':",
+             "the physics step the runs trained with (GoalTask and KickBall: 12.5 ms x 8 since 2026-12-16, 25 ms x 4",
+             "before; envs_mjx/diff_drive.py says why).", "",
              "A method's seeds train batched with the other methods of its algorithm, so its wall-clock is the",
              "group's: the time to the budget of all of them at once.", "",
              "Target: the mean success over seeds the project sets out to reach (the paper's figure); 'reached' is the",
              "first evaluation where it did, in env steps and the group's training wall-clock (compile included).", "",
-             "| task | method | obs | success | seeds | env steps | wall-clock | target | reached | card | the paper |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| task | method | obs | physics | success | seeds | env steps | wall-clock | target | reached | card | "
+             "the paper |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for task, methods in table.items():
         for method, r in methods.items():
             hit = r.get("env_steps_to_target")
             reached = "no" if hit is None else f"{hit / 1e6:.2f}M, {r['wall_clock_to_target_s'] / 60:.1f} min"
             obs = "normalised" if r.get("normalize_observations") else "raw"
-            lines.append(f"| {task} | {method} | {obs} | {r['success_mean']:.2f} +- {r['success_std']:.2f} | "
+            lines.append(f"| {task} | {method} | {obs} | {r.get('physics', '?')} | "
+                         f"{r['success_mean']:.2f} +- {r['success_std']:.2f} | "
                          f"{r['seeds']} | "
                          f"{r['env_steps'] / 1e6:.2f}M | {r['wall_clock_s'] / 60:.1f} min | "
                          f"{r.get('target', TARGET.get(task, 0)):.2f} | {reached} | {r['card']} | "
