@@ -11,8 +11,8 @@ past its plane; for a distractor, the deepest the sphere got into the chassis bo
 inside the box (the robot drove through it). Both in m, 0 when it never touched. Under the task's settings and, as
 the peer, under the 25 ms physics step shipped before 2026-12-16 (STEP_VARIANTS), with each one's env steps/s at
 --speed-batch envs (the price of the shorter step; 0 skips it). Writes experiments/results/wall_check.json and
-prints a table. tests/test_envs.py holds arcs into the walls in KickBall's shared test rollout and drives into a
-distractor in C MuJoCo under the task's physics.
+prints a table per task as it finishes it. tests/test_envs.py holds arcs into the walls in KickBall's shared test
+rollout and drives into a distractor in C MuJoCo under the task's physics.
 """
 
 from __future__ import annotations
@@ -171,6 +171,8 @@ def main(argv=None):
     if args.speed_batch < 0:
         p.error(f"--speed-batch must be >= 0, got {args.speed_batch}")
     names = [envs_mjx.canonical_name(t) for t in args.tasks.split(",")]
+    command = (f"python -m experiments.bench.wall_check --tasks {args.tasks} --steps {args.steps} "
+               f"--speed-batch {args.speed_batch}")
     results = {}
     for name in names:
         results[name] = {}
@@ -181,22 +183,25 @@ def main(argv=None):
                 "physics": {f: getattr(config, f) for f in ("timestep", "n_substeps", "integrator")}}
             if args.speed_batch:
                 r["env_steps_per_s"] = measure(name, args.speed_batch, args.steps, **overrides)["env_steps_per_s"]
-    command = (f"python -m experiments.bench.wall_check --tasks {args.tasks} --steps {args.steps} "
-               f"--speed-batch {args.speed_batch}")
-    write_json("wall_check.json", {**stamp(), "device": device_name(), "steps": args.steps,
-                                   "speed_batch": args.speed_batch, "command": command, "results": results})
-    cols = [(n, v) for n in names for v in STEP_VARIANTS]
-    head = f"{'case':40s} " + " ".join(f"{n + ', ' + v:>26s}" for n, v in cols)
-    print(f"\nDeepest chassis corner past a wall over {args.steps} control steps (m)\n{head}")
+        # Written and printed per task: a command cut short (a GPU's time limit) keeps the tasks it finished.
+        write_json("wall_check.json", {**stamp(), "device": device_name(), "steps": args.steps,
+                                       "speed_batch": args.speed_batch, "command": command, "results": results})
+        print_task(name, results[name], args.steps, args.speed_batch)
+
+
+def print_task(name: str, result: dict, steps: int, speed_batch: int) -> None:
+    head = f"{name + ': case':40s} " + " ".join(f"{v:>22s}" for v in STEP_VARIANTS)
+    print(f"\nDeepest chassis corner past a wall over {steps} control steps (m)\n{head}", flush=True)
     for case, *_ in CASES:
-        print(f"{case:40s} " + " ".join(f"{results[n][v]['walls'][case]:26.3f}" for n, v in cols))
+        print(f"{case:40s} " + " ".join(f"{result[v]['walls'][case]:22.3f}" for v in STEP_VARIANTS))
     print(f"\nDeepest a distractor got into the chassis (m; * its centre got inside: driven through)\n{head}")
     for case, *_ in DISTRACTOR_CASES:
-        cells = (results[n][v]["distractors"][case] for n, v in cols)
-        print(f"{case:40s} " + " ".join(f"{c['overlap_m']:25.3f}{'*' if c['through'] else ' '}" for c in cells))
-    if args.speed_batch:
-        print(f"{f'env steps/s at {args.speed_batch} envs':40s} "
-              + " ".join(f"{results[n][v]['env_steps_per_s']:26,.0f}" for n, v in cols))
+        cells = (result[v]["distractors"][case] for v in STEP_VARIANTS)
+        print(f"{case:40s} " + " ".join(f"{c['overlap_m']:21.3f}{'*' if c['through'] else ' '}" for c in cells))
+    if speed_batch:
+        print(f"{f'env steps/s at {speed_batch} envs':40s} "
+              + " ".join(f"{result[v]['env_steps_per_s']:22,.0f}" for v in STEP_VARIANTS))
+    print(flush=True)
 
 
 if __name__ == "__main__":
