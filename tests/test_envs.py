@@ -188,28 +188,31 @@ def test_robot_does_not_drive_through_a_distractor(name):
     MJX rollouts are the benchmark's, to keep this test free of a compile). The sphere's centre never gets inside
     the chassis box, and it gets at most 0.12 m in: 0.04-0.09 m measured at the 12.5 ms step, where the 25 ms step
     drove through it in five of the six cases (overlap 0.19-0.29 m)."""
+    import types
+
     import mujoco
 
     from envs_mjx.base import load_model
+    from experiments.bench.physics_agreement import c_rollout
     from experiments.bench.wall_check import DISTRACTOR_CASES, DISTRACTOR_RADIUS, chassis_distance, distractor_placement
 
     env = envs_mjx.make(name)
     model = load_model(env.xml_name, env.config)
+    rest = mujoco.MjData(model)
     first = env.mocap_id(env.distractor_bodies[0])
     starts = np.array([c[1] for c in DISTRACTOR_CASES], np.float32)
     placed = distractor_placement(starts, np.array([c[3] for c in DISTRACTOR_CASES], np.float32))
     for (case, _, action, _), start, xy in zip(DISTRACTOR_CASES, starts, placed, strict=True):
-        data = mujoco.MjData(model)
-        data.mocap_pos[:, :2] += 100.0
-        data.mocap_pos[first, :2] = xy
+        mocap = rest.mocap_pos.copy()
+        mocap[:, :2] += 100.0
+        mocap[first, :2] = xy
+        qpos = rest.qpos.copy()
         if model.nq > 3:
-            data.qpos[3:5] += 100.0  # KickBall's ball out of the way
-        data.qpos[:3] = start
-        data.ctrl[:] = np.asarray(env._ctrl(jnp.asarray(action)))
-        poses = []
-        for _ in range(60):
-            mujoco.mj_step(model, data, env.config.n_substeps)
-            poses.append(data.qpos[:3].copy())
-        gap = chassis_distance(np.array(poses), xy[None]).min()
+            qpos[3:5] += 100.0  # KickBall's ball out of the way
+        qpos[:3] = start
+        data0 = types.SimpleNamespace(qpos=qpos, qvel=np.zeros(model.nv), mocap_pos=mocap)
+        ctrls = np.repeat(np.asarray(env._ctrl(jnp.asarray(action)))[None], 60, axis=0)
+        poses = c_rollout(model, env.config.n_substeps, data0, ctrls)[:, :3]
+        gap = chassis_distance(poses, xy[None]).min()
         assert gap > 0, f"{name}, {case}: drove through the distractor (its centre {-gap:.3f} m inside the chassis)"
         assert DISTRACTOR_RADIUS - gap < 0.12, f"{name}, {case}: {DISTRACTOR_RADIUS - gap:.3f} m into the distractor"

@@ -27,6 +27,7 @@ import numpy as np
 
 import envs_mjx
 from envs_mjx.base import ASSETS, replace_config
+from envs_mjx.diff_drive import rotate_to_body
 from experiments.bench.common import device_name, stamp, write_json
 from experiments.bench.envs import measure
 
@@ -79,13 +80,6 @@ DISTRACTOR_CASES = (
 )
 
 
-def _to_robot_frame(qpos_xyyaw: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    x, y, yaw = qpos_xyyaw[..., 0], qpos_xyyaw[..., 1], qpos_xyyaw[..., 2]
-    dx, dy = xy[..., 0] - x, xy[..., 1] - y
-    c, s = np.cos(yaw), np.sin(yaw)
-    return c * dx + s * dy, -s * dx + c * dy
-
-
 def corner_penetration(qpos_xyyaw: np.ndarray) -> np.ndarray:
     """(..., 3) robot poses -> (...) the deepest any chassis corner is past a wall's plane (>= 0)."""
     x, y, yaw = qpos_xyyaw[..., 0:1], qpos_xyyaw[..., 1:2], qpos_xyyaw[..., 2:3]
@@ -99,7 +93,8 @@ def corner_penetration(qpos_xyyaw: np.ndarray) -> np.ndarray:
 def chassis_distance(qpos_xyyaw: np.ndarray, point_xy: np.ndarray) -> np.ndarray:
     """(..., 3) robot poses, (..., 2) points -> (...) the signed distance from each point to the chassis box in
     the plane (negative inside)."""
-    px, py = _to_robot_frame(qpos_xyyaw, point_xy)
+    rel = np.asarray(rotate_to_body(jnp.asarray(point_xy - qpos_xyyaw[..., :2]), jnp.asarray(qpos_xyyaw[..., 2])))
+    px, py = rel[..., 0], rel[..., 1]
     qx = np.abs(px - BOX_CENTRE[0]) - BOX_HALF[0]
     qy = np.abs(py - BOX_CENTRE[1]) - BOX_HALF[1]
     outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
@@ -112,17 +107,14 @@ def distractor_placement(start: np.ndarray, offset: np.ndarray) -> np.ndarray:
     return start[:, :2] + np.stack([c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1]], -1)
 
 
-def wall_rollouts(env, starts: np.ndarray, actions: np.ndarray, steps: int,
-                  distractor_xy: np.ndarray | None = None) -> np.ndarray:
-    """Robot poses (steps, cases, 3) for each case's start pose and held action, through env's physics; with
-    distractor_xy (cases, 2) the env's first distractor stands there in each case."""
+def wall_rollouts(env, starts: np.ndarray, actions: np.ndarray, steps: int, distractor_xy: np.ndarray) -> np.ndarray:
+    """Robot poses (steps, cases, 3) for each case's start pose and held action, through env's physics; the env's
+    first distractor stands at distractor_xy (cases, 2) in each case, the rest far away."""
     data0 = env.reset(jax.random.PRNGKey(0)).pipeline_state
     # Everything but the robot out of reach: distractors (mocap) and, in KickBall, the ball's free joint.
     far = data0.mocap_pos.at[:, :2].add(100.0)
     qpos_rest = data0.qpos.at[3:5].add(100.0) if env.mj_model.nq > 3 else data0.qpos
     first = env.mocap_id(env.distractor_bodies[0])
-    if distractor_xy is None:
-        distractor_xy = np.asarray(far[first, :2])[None].repeat(len(starts), 0)
 
     @jax.jit
     def run(starts, actions, distractor_xy):
