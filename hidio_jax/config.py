@@ -264,11 +264,16 @@ PAPER: dict[str, dict[str, Any]] = {
 # from the reference's (Pusher/Reacher 100 x 2048 / (20 x 25) = 410; GoalTask/KickBall 100 x 1024 / (10 x 100) =
 # 102) to 32 everywhere. At this scale HIDIO solved Pusher (100% at 3M env steps, one H100). The replay keeps the
 # paper's total size, so it holds as many of the latest transitions as the reference's.
+# GoalTask and KickBall collect their 3,200 transitions per iteration as 128 envs x 25 steps (the reference's arm
+# rollout), not 32 x 100: the same transitions and updates per iteration, so the same replay ratio and learner
+# schedule, in a quarter of the sequential physics steps. At the 12.5 ms step MJX is latency-bound at these batches
+# (0.75 ms per physics step at 96 envs on an H200), so 32 x 100 spent about 80% of a SAC run's GPU time waiting on
+# physics and HIDIO's 9 runs would not fit one session's GPU time.
 ONE_GPU: dict[str, dict[str, Any]] = {
     "pusher": {"loop.num_envs": 256},
     "reacher": {"loop.num_envs": 256},
-    "goal_task": {"loop.num_envs": 32},
-    "kick_ball": {"loop.num_envs": 32},
+    "goal_task": {"loop.num_envs": 128, "loop.rollout_length": 25},
+    "kick_ball": {"loop.num_envs": 128, "loop.rollout_length": 25},
 }
 # Where this project departs from the authors' settings for a task, because measured runs showed it must (issue #8,
 # experiments/results/REPRODUCTION.md). experiment_config applies them after PAPER, to every algo (a baseline reads

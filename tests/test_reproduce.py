@@ -81,9 +81,10 @@ def test_bad_input_is_refused_before_training(tmp_path, capsys):
 
 
 def test_runs_take_the_one_gpu_scale_and_set_wins():
-    for task, envs in (("pusher", 256), ("kick_ball", 32)):
+    for task, envs, rollout in (("pusher", 256, 25), ("kick_ball", 128, 25)):
         cfg = driver.method_config(task, "hidio_action", 1, 1000, {})
-        assert cfg.loop.num_envs == envs and cfg.replay_ratio == 32 and cfg.hidio.feature == "action"
+        assert (cfg.loop.num_envs, cfg.loop.rollout_length) == (envs, rollout)
+        assert cfg.replay_ratio == 32 and cfg.hidio.feature == "action"
         assert cfg.loop.replay_size == config_lib.PAPER[task]["loop.replay_size"] and cfg.loop.seed == 1
     assert driver.method_config("pusher", "sac", 0, 1000, {"loop.num_envs": 20}).loop.num_envs == 20
 
