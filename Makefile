@@ -18,6 +18,7 @@ FEATURE ?=
 K ?=
 SHORTSIGHTED ?=
 NUM_ENVS ?=
+SCALE ?=
 DEVICES ?=
 ARGS ?=
 CKPT ?=
@@ -45,13 +46,13 @@ test: lint
 	$(BIN)/python -m pytest -q -rs
 
 # make train ENV=kickball [ALGO=hidio|sac|sac_actrepeat] [STEPS=] [SEED=] [RUN=] [FEATURE=] [K=] [SHORTSIGHTED=]
-#            [NUM_ENVS=] [DEVICES=] [ARGS="--set sac.batch_size=512 ..."];  make train RESUME=<run dir> [STEPS=]
+#            [SCALE=paper|one_gpu] [NUM_ENVS=] [DEVICES=] [ARGS="--set sac.batch_size=512 ..."];  make train RESUME=<run dir> [STEPS=]
 train: $(STAMP)
 	$(BIN)/python -m hidio_jax.train $(if $(ENV),--env $(ENV)) $(if $(ALGO),--algo $(ALGO)) \
 	  $(if $(SEED),--seed $(SEED)) $(if $(STEPS),--steps $(STEPS)) $(if $(RESUME),--resume $(RESUME)) \
 	  $(if $(RUN),--run $(RUN)) $(if $(FEATURE),--feature $(FEATURE)) $(if $(K),--k $(K)) \
 	  $(if $(SHORTSIGHTED),--shortsighted $(SHORTSIGHTED)) $(if $(NUM_ENVS),--num-envs $(NUM_ENVS)) \
-	  $(if $(DEVICES),--devices $(DEVICES)) $(ARGS)
+	  $(if $(SCALE),--scale $(SCALE)) $(if $(DEVICES),--devices $(DEVICES)) $(ARGS)
 
 # make eval CKPT=<run dir or step dir> [EPISODES=100] [SEED=0]
 eval: $(STAMP)

@@ -42,8 +42,13 @@ def parse_sets(items: list[str] | None, flag: str) -> dict[str, str]:
     return out
 
 
-def _overrides(args) -> dict:
-    overrides = parse_sets(args.set, "--set")
+SCALES = ("paper", "one_gpu")
+
+
+def _overrides(args, env: str) -> dict:
+    """--scale's settings for `env`, then --set, then the named flags (each wins over the one before)."""
+    overrides = dict(config_lib.ONE_GPU[envs_mjx.canonical_name(env)]) if args.scale == "one_gpu" else {}
+    overrides.update(parse_sets(args.set, "--set"))
     named = {"loop.total_steps": args.steps, "loop.seed": args.seed, "loop.num_envs": args.num_envs,
              "loop.devices": args.devices,
              "hidio.feature": args.feature, "hidio.option_length": args.k, "hidio.shortsighted": args.shortsighted}
@@ -52,7 +57,7 @@ def _overrides(args) -> dict:
 
 
 def config_from_args(args) -> config_lib.ExperimentConfig:
-    overrides = _overrides(args)
+    overrides = _overrides(args, args.env or "kick_ball")
     env_overrides = parse_sets(args.env_set, "--env-set")
     if env_overrides:
         env_overrides = config_lib.typed_env_overrides(args.env, env_overrides)
@@ -178,7 +183,7 @@ def resume_config(run_dir: str, args) -> config_lib.ExperimentConfig:
     with open(path) as f:
         saved = json.load(f)
     cfg = config_lib.from_dict(saved)
-    overrides = _overrides(args)
+    overrides = _overrides(args, cfg.env)
     requested = config_lib.apply_overrides(cfg, overrides)
     if args.env_set:
         new = config_lib.typed_env_overrides(cfg.env, parse_sets(args.env_set, "--env-set"))
@@ -216,6 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", default=None, help=f"one of {list(config_lib.ALGOS)}; default hidio")
     p.add_argument("--steps", type=float, default=None, help="env steps to train (default: the paper's budget)")
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--scale", default=None, choices=SCALES,
+                   help="paper (default): the authors' settings (10-20 envs); one_gpu: the envs and rollout length "
+                        "the reproduction runs with on one GPU (config.ONE_GPU: 256 envs for the arms, 128 x 25 "
+                        "steps per iteration for GoalTask and KickBall; the same replay ratio of 32 everywhere)")
     p.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: the paper's)")
     p.add_argument("--devices", type=int, default=None,
                    help="data parallel over this many local devices (envs and batch split, gradients averaged)")

@@ -36,6 +36,18 @@ def test_bad_config_is_refused_with_the_valid_choices(kwargs, match):
         config_lib.experiment_config(**kwargs)
 
 
+def test_the_one_gpu_scale_sets_envs_and_rollout_and_flags_win(capsys):
+    parse = train.build_parser().parse_args
+    cfg = train.config_from_args(parse(["--env", "goaltask", "--scale", "one_gpu"]))
+    assert (cfg.loop.num_envs, cfg.loop.rollout_length, cfg.replay_ratio) == (128, 25, 32)
+    assert train.config_from_args(parse(["--env", "goaltask"])).loop.num_envs == 10  # the paper's, by default
+    cfg = train.config_from_args(parse(["--env", "pusher", "--scale", "one_gpu", "--num-envs", "64"]))
+    assert (cfg.loop.num_envs, cfg.loop.rollout_length) == (64, 25)
+    with pytest.raises(SystemExit) as e:
+        parse(["--scale", "huge"])
+    assert e.value.code == 2 and "invalid choice: 'huge'" in capsys.readouterr().err
+
+
 def test_config_round_trips_through_json():
     cfg = config_lib.experiment_config("reacher", "sac", {"sac.hidden": "64,64"}, {"episode_length": 20})
     back = config_lib.from_dict(json.loads(json.dumps(cfg.to_dict())))
