@@ -193,7 +193,7 @@ def markdown(table: dict) -> str:
              "Final deterministic evaluation at the paper's budget, mean +- std over the seeds that reached it",
              "(written by `python -m experiments.reproduce.<task>`; runs and curves in its --out directory).", "",
              "Settings: the paper's (HIDIO.md section 7) at one GPU's scale, `hidio_jax/config.py` ONE_GPU: 256 envs",
-             "for Pusher and Reacher, 128 x 25 steps per iteration for GoalTask and KickBall (32 x 100 before",
+             "for Pusher and Reacher, 128 envs x 25 steps per iteration for GoalTask and KickBall (32 x 100 before",
              "2026-12-16), so a replay ratio of 32 (the reference's: 410 and 102). 'obs': whether the networks read",
              "the observation normalised by running statistics (sac.normalize_observations, `hidio_jax/config.py`",
              "TUNED) or raw, as the reference does. 'physics':",
