@@ -46,7 +46,8 @@ test: lint
 	$(BIN)/python -m pytest -q -rs
 
 # make train ENV=kickball [ALGO=hidio|sac|sac_actrepeat] [STEPS=] [SEED=] [RUN=] [FEATURE=] [K=] [SHORTSIGHTED=]
-#            [SCALE=paper|one_gpu] [NUM_ENVS=] [DEVICES=] [ARGS="--set sac.batch_size=512 ..."];  make train RESUME=<run dir> [STEPS=]
+#            [SCALE=paper|one_gpu] [NUM_ENVS=] [DEVICES=] [ARGS="--set sac.batch_size=512 ..."]
+#            make train RESUME=<run dir> [STEPS=]
 train: $(STAMP)
 	$(BIN)/python -m hidio_jax.train $(if $(ENV),--env $(ENV)) $(if $(ALGO),--algo $(ALGO)) \
 	  $(if $(SEED),--seed $(SEED)) $(if $(STEPS),--steps $(STEPS)) $(if $(RESUME),--resume $(RESUME)) \

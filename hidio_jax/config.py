@@ -267,8 +267,9 @@ PAPER: dict[str, dict[str, Any]] = {
 # GoalTask and KickBall collect their 3,200 transitions per iteration as 128 envs x 25 steps (the reference's arm
 # rollout), not 32 x 100: the same transitions and updates per iteration, so the same replay ratio and learner
 # schedule, in a quarter of the sequential physics steps. At the 12.5 ms step MJX is latency-bound at these batches
-# (0.75 ms per physics step at 96 envs on an H200), so 32 x 100 spent about 80% of a SAC run's GPU time waiting on
-# physics and HIDIO's 9 runs would not fit one session's GPU time.
+# (0.75 ms per physics step at 96 envs on an H200): by two GoalTask SAC runs on different days (25 ms and 12.5 ms
+# steps, H100), 32 x 100 spent about 80% of its GPU time on physics, and HIDIO's 9 runs would have needed about
+# 25 minutes, more than one session's GPU time. The speed of 128 x 25 on a GPU is not measured yet.
 ONE_GPU: dict[str, dict[str, Any]] = {
     "pusher": {"loop.num_envs": 256},
     "reacher": {"loop.num_envs": 256},

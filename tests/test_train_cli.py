@@ -41,7 +41,8 @@ def test_the_one_gpu_scale_sets_envs_and_rollout_and_flags_win(capsys):
     cfg = train.config_from_args(parse(["--env", "goaltask", "--scale", "one_gpu"]))
     assert (cfg.loop.num_envs, cfg.loop.rollout_length, cfg.replay_ratio) == (128, 25, 32)
     assert train.config_from_args(parse(["--env", "goaltask"])).loop.num_envs == 10  # the paper's, by default
-    cfg = train.config_from_args(parse(["--env", "pusher", "--scale", "one_gpu", "--num-envs", "64"]))
+    # GoalTask, whose paper rollout is 100: the scale's rollout stays while the flag's envs win
+    cfg = train.config_from_args(parse(["--env", "goaltask", "--scale", "one_gpu", "--num-envs", "64"]))
     assert (cfg.loop.num_envs, cfg.loop.rollout_length) == (64, 25)
     with pytest.raises(SystemExit) as e:
         parse(["--scale", "huge"])
