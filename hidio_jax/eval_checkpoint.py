@@ -21,6 +21,7 @@ from hidio_jax import checkpoint as ckpt
 from hidio_jax import config as config_lib
 from hidio_jax.evaluate import binomial_ci, make_evaluator
 from hidio_jax.experiment import make_agent
+from hidio_jax.loop import init_agent
 from hidio_jax.run_log import write_json_atomic
 
 
@@ -44,7 +45,7 @@ def load_policy(path: str, run: int | None = None):
         cfg = configs[0]
         env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides))
         agent = make_agent(cfg, env)
-    template = agent.init(jax.random.PRNGKey(0))
+    template = init_agent(agent, jax.random.PRNGKey(0))
     policy, _ = ckpt.restore_policy(path, agent.policy_params(template), run)
     return meta, cfg, env, agent, agent.with_policy(template, policy)
 

@@ -74,18 +74,21 @@ class Trainer:
         (hidio_jax/batched.py)."""
         agent = agent or self.agent
         k_agent, k_env, k_run = jax.random.split(key, 3)
-        agent_state = agent.init(k_agent)
-        env_state = self.reset(k_env)
+        if isinstance(key, jax.core.Tracer):  # under eval_shape or a jit: part of that program
+            agent_state, env_state = agent.init(k_agent), self.env.reset(k_env)
+        else:
+            agent_state, env_state = init_agent(agent, k_agent), self.reset(k_env)
         carry = agent.init_carry(self.num_envs)
-        if "record" not in self._cache:  # the same for every run of the family: traced (seconds) once
-            self._cache["record"] = jax.eval_shape(
-                lambda s, c: self._rollout_step(agent_state, s, c, k_run, True)[1][0], env_state, carry)
+        if "record" not in self._cache:  # the same for every run of the family: traced once
+            self._cache["record"] = jax.eval_shape(lambda s, c: self._record_shape(agent_state, s, c, k_run),
+                                                   env_state, carry)
         replay = agent.init_replay(self._cache["record"], self.replay_rows)
         ts = TrainState(agent_state, env_state, carry, replay, k_run, jnp.zeros((), jnp.int32),
                         jnp.zeros((), jnp.int32))
         # Donation needs every leaf in its own buffer; init shares some (a target network starts as its online
-        # copy, a reset returns one zeros array under several names), so each leaf gets its own copy once.
-        ts = jax.tree_util.tree_map(lambda x: jnp.array(x, copy=True), ts)
+        # copy, a reset returns one zeros array under several names), so each leaf gets its own copy once (a
+        # device copy: jnp.array(x, copy=True) would compile a program per shape).
+        ts = jax.tree_util.tree_map(lambda x: jax.device_put(x, may_alias=False), ts)
         return ts if self.mesh is None else parallel.place(ts, self.mesh, self.state_specs(ts))
 
     @property
@@ -98,6 +101,12 @@ class Trainer:
         return TrainState(parallel.replicated(ts.agent), parallel.sharded_along(ts.env_state, 0, n),
                           parallel.sharded_along(ts.carry, 0, n), rb.partition_specs(ts.replay, n),
                           *parallel.replicated((ts.key, ts.env_steps, ts.iterations)))
+
+    def _record_shape(self, agent_state, env_state, carry, key):
+        """A replay record, for its shapes, without tracing the physics (seconds of MJX tracing on the CPU): the
+        rollout's scan carries the env state, so a stepped state has a reset one's shapes and can stand in for it."""
+        action, carry = self.agent.act(agent_state, carry, env_state.obs, key, True)
+        return self.agent.observe(agent_state, carry, env_state.obs, action, env_state)[1]
 
     def _rollout_step(self, agent_state, env_state, carry, key, random):
         action, carry = self.agent.act(agent_state, carry, env_state.obs, key, random)
@@ -156,8 +165,21 @@ class Trainer:
         # One jitted chunk per Trainer, made once: a fresh jax.jit per call would compile again.
         chunk = jax.jit(self._chunk, donate_argnums=0) if self.mesh is None else self._sharded_chunk
         object.__setattr__(self, "chunk", chunk)
-        object.__setattr__(self, "reset", jax.jit(self.env.reset))
+        object.__setattr__(self, "reset", jax.jit(self.env.reset, compiler_options=once_options()))
         object.__setattr__(self, "_cache", {})
+
+
+def once_options() -> dict:
+    """XLA options for a program run once per run (the agent's init, the first reset), whose compile, not its
+    run, is what it costs: on the CPU, LLVM's lowest optimisation level (a SAC agent's init then compiles in about
+    1 s instead of 5, 2 cores). Elsewhere XLA's defaults, where this is unmeasured."""
+    return {"xla_backend_optimization_level": 0} if jax.default_backend() == "cpu" else {}
+
+
+def init_agent(agent, key: jax.Array):
+    """A fresh agent state, as one program (eagerly, each op of the networks' init is compiled on its own); not
+    under a trace, where a nested jit cannot take compiler options."""
+    return jax.jit(agent.init, compiler_options=once_options())(key)
 
 
 def for_steps_left(runner, steps_left: int, steps_per_iteration: int, cache: dict):
