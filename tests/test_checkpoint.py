@@ -51,13 +51,19 @@ def _cli(run, steps, extra=()):
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("ckpt")
     full, cut = root / "full", root / "cut"
+    def wait_for(path, proc):
+        deadline = time.time() + 600
+        while not path.exists() and proc.poll() is None and time.time() < deadline:
+            time.sleep(0.05)
+        assert path.exists(), proc.communicate()[0][-3000:]
+
     a = _cli(full, 2 * N * CHUNK)
+    # b starts once a has saved its first chunk, so it loads a's compiled program from this session's compilation
+    # cache (tests/conftest.py) rather than compiling the same one beside it.
+    wait_for(full / "checkpoints" / str(CHUNK), a)
     b = _cli(cut, 2 * N * CHUNK)
     target = cut / "checkpoints" / str(N * CHUNK)
-    deadline = time.time() + 600
-    while not target.exists() and b.poll() is None and time.time() < deadline:
-        time.sleep(0.05)
-    assert target.exists(), b.communicate()[0][-3000:]
+    wait_for(target, b)
     b.send_signal(signal.SIGKILL)  # no clean exit: whatever was being written stays half written
     b.wait()
     out_a = a.communicate()[0]
