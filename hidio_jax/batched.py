@@ -31,7 +31,7 @@ from hidio_jax import parallel
 from hidio_jax.config import ExperimentConfig
 from hidio_jax.evaluate import eval_key, make_evaluator
 from hidio_jax.experiment import build
-from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState
+from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState, once_options
 
 VARYING = ("loop.seed", "hidio.option_length", "hidio.feature", "hidio.shortsighted")
 
@@ -116,7 +116,9 @@ class BatchedRuns:
         """Every run's state as it would start alone (seed from its config), stacked on a leading run axis."""
         states = [self.trainer.init(jax.random.PRNGKey(c.loop.seed), agent=a)
                   for c, a in zip(self.configs, self.run_agents, strict=True)]
-        state = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *states)
+        # One program (eagerly, a stack of each leaf shape would be compiled on its own).
+        state = jax.jit(lambda *s: jax.tree_util.tree_map(lambda *x: jnp.stack(x), *s),
+                        compiler_options=once_options())(*states)
         if self.mesh is None:
             return state
         return parallel.place(state, self.mesh, jax.tree_util.tree_map(lambda _: P(parallel.AXIS), state))
