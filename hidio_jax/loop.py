@@ -74,10 +74,7 @@ class Trainer:
         (hidio_jax/batched.py)."""
         agent = agent or self.agent
         k_agent, k_env, k_run = jax.random.split(key, 3)
-        if isinstance(key, jax.core.Tracer):  # under eval_shape or a jit: part of that program
-            agent_state, env_state = agent.init(k_agent), self.env.reset(k_env)
-        else:
-            agent_state, env_state = init_agent(agent, k_agent), self.reset(k_env)
+        agent_state, env_state = init_agent(agent, k_agent), self.reset(k_env)
         carry = agent.init_carry(self.num_envs)
         if "record" not in self._cache:  # the same for every run of the family: traced once
             self._cache["record"] = jax.eval_shape(lambda s, c: self._record_shape(agent_state, s, c, k_run),
@@ -165,20 +162,22 @@ class Trainer:
         # One jitted chunk per Trainer, made once: a fresh jax.jit per call would compile again.
         chunk = jax.jit(self._chunk, donate_argnums=0) if self.mesh is None else self._sharded_chunk
         object.__setattr__(self, "chunk", chunk)
-        object.__setattr__(self, "reset", jax.jit(self.env.reset, compiler_options=once_options()))
+        object.__setattr__(self, "reset", jax.jit(self.env.reset))
         object.__setattr__(self, "_cache", {})
 
 
 def once_options() -> dict:
-    """XLA options for a program run once per run (the agent's init, the first reset), whose compile, not its
-    run, is what it costs: on the CPU, LLVM's lowest optimisation level (a SAC agent's init then compiles in about
-    1 s instead of 5, 2 cores). Elsewhere XLA's defaults, where this is unmeasured."""
+    """XLA options for a program run once per run (the agent's init, the stacking of batched runs), whose
+    compile, not its run, is what it costs: on the CPU, LLVM's lowest optimisation level (a SAC agent's init then
+    compiles in about 1 s instead of 5, 2 cores). Elsewhere XLA's defaults, where this is unmeasured."""
     return {"xla_backend_optimization_level": 0} if jax.default_backend() == "cpu" else {}
 
 
 def init_agent(agent, key: jax.Array):
-    """A fresh agent state, as one program (eagerly, each op of the networks' init is compiled on its own); not
-    under a trace, where a nested jit cannot take compiler options."""
+    """A fresh agent state, as one program (eagerly, each op of the networks' init is compiled on its own); under a
+    trace (eval_shape(trainer.init)) part of that program, since a nested jit cannot take compiler options."""
+    if isinstance(key, jax.core.Tracer):
+        return agent.init(key)
     return jax.jit(agent.init, compiler_options=once_options())(key)
 
 
