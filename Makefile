@@ -28,6 +28,7 @@ EPISODES ?= 100
 FRAMES ?= 60
 OUT ?=
 TIME_LIMIT ?=
+TEST_WORKERS ?= 2
 
 .PHONY: venv test lint train eval sweep reproduce bench-sweep bench-learner bench-loop bench-profile render bench-envs agreement clean
 
@@ -42,8 +43,11 @@ venv: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check envs_mjx hidio_jax experiments tests
 
+# Two workers, whole modules each (a module's compiled fixtures stay in one process), longest first
+# (tests/conftest.py): most of the suite is single-threaded XLA compiles, which leave a second core idle.
+# TEST_WORKERS=0 runs it in one process.
 test: lint
-	$(BIN)/python -m pytest -q -rs
+	$(BIN)/python -m pytest -q -rs -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 # make train ENV=kickball [ALGO=hidio|sac|sac_actrepeat] [STEPS=] [SEED=] [RUN=] [FEATURE=] [K=] [SHORTSIGHTED=]
 #            [SCALE=paper|one_gpu] [NUM_ENVS=] [DEVICES=] [ARGS="--set sac.batch_size=512 ..."]

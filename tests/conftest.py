@@ -10,10 +10,14 @@ import tempfile
 
 # A compilation cache for this session and the processes it starts (jax reads the variable when it is imported):
 # the same program built again by another Trainer, another test or another process (a resumed run, the background
-# checks' cut-and-resume runs) is loaded instead of compiled again. A fresh folder per session, removed at its end.
-if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+# checks' cut-and-resume runs) is loaded instead of compiled again. A fresh folder per session, removed at its end
+# by the process that made it: under pytest-xdist the controller, whose workers inherit the variable and share it.
+_OWN_CACHE = "JAX_COMPILATION_CACHE_DIR" not in os.environ
+if _OWN_CACHE:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="hidio_jax_cache_")
 _CACHE = os.environ["JAX_COMPILATION_CACHE_DIR"]
+# Set in the workers of `pytest -n N` (pytest-xdist; `make test` runs two).
+_XDIST_WORKER = os.environ.get("PYTEST_XDIST_WORKER")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -40,13 +44,30 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(skip_gpu)
         if "slow" in item.keywords and os.environ.get("RUN_SLOW") != "1":
             item.add_marker(skip_slow)
+    if _XDIST_WORKER:
+        # `make test` hands whole modules to its workers in this order (--dist loadfile --no-loadscope-reorder):
+        # the longest first, so that no long one is left to run alone at the end. Every worker sorts alike.
+        items.sort(key=lambda item: _module_rank(item.nodeid))
+
+
+# The modules that take longest on 2 cores (pytest --durations; in-process compiles and the subprocesses they
+# wait on), longest first; the rest follow in collection order.
+LONGEST_FIRST = ("test_checkpoint", "test_envs", "test_multidevice", "test_reproduce", "test_sweep",
+                 "test_fixed_solver", "test_multihost", "test_hidio_learning", "test_brax_compat", "test_hidio",
+                 "test_sac_learning", "test_rewards")
+
+
+def _module_rank(nodeid: str) -> int:
+    name = os.path.splitext(os.path.basename(nodeid.split("::")[0]))[0]
+    return LONGEST_FIRST.index(name) if name in LONGEST_FIRST else len(LONGEST_FIRST)
 
 
 # Checks that need processes of their own, since XLA fixes the device count when it starts: the 4-host-device
 # checks (tests/multidevice_check.py, about 5 minutes on 2 cores) and the two-process jax.distributed run
 # (tests/multihost_check.py, about 2). Mostly single-threaded compiles, they start as soon as collection ends and
-# run beside the rest of the suite; the tests of the module named for each take its JSON line through a `findings`
-# fixture (`background_findings`), and the checks start only where such a test was collected.
+# run beside the rest of the suite (under pytest-xdist, when their module's first test asks: a worker's own core);
+# the tests of the module named for each take its JSON line through a `findings` fixture (`background_findings`),
+# and the checks start only where such a test was collected.
 BACKGROUND = {
     "tests/test_multidevice.py": ("tests.multidevice_check",
                                   "--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false"),
@@ -72,6 +93,8 @@ def _started(config) -> dict:
 
 
 def pytest_collection_finish(session):
+    if _XDIST_WORKER:  # every worker collects every test: each module's own worker starts its checks when it needs them
+        return
     for path, (module, flags) in BACKGROUND.items():
         if any(item.nodeid.startswith(path) and "findings" in getattr(item, "fixturenames", ())
                for item in session.items):
@@ -104,5 +127,5 @@ def pytest_sessionfinish(session):
             proc.kill()
         proc.wait()
         shutil.rmtree(out, ignore_errors=True)
-    if os.path.basename(_CACHE).startswith("hidio_jax_cache_"):  # this session's own, not one given from outside
+    if _OWN_CACHE:  # this session's own, not one given from outside
         shutil.rmtree(_CACHE, ignore_errors=True)
