@@ -216,3 +216,62 @@ def test_robot_does_not_drive_through_a_distractor(name):
         gap = chassis_distance(poses, xy[None]).min()
         assert gap > 0, f"{name}, {case}: drove through the distractor (its centre {-gap:.3f} m inside the chassis)"
         assert DISTRACTOR_RADIUS - gap < 0.12, f"{name}, {case}: {DISTRACTOR_RADIUS - gap:.3f} m into the distractor"
+
+
+# KickBall's gate: (case, robot pose (x, y, yaw), ball xy, the geom pair pressed together, 3 cm in). The nets are
+# boxes, so the chassis against a net is MJX's box-box collision; the robot backing into the gate stops at the back
+# net (wall_check: 0.0 m past the back wall behind it, where GoalTask's robot reaches it).
+NET_CASES = (
+    ("chassis rear into the back net", (-5.2075, 0.0, 0.0), (3.0, 3.0), ("chassis", "net_back")),
+    ("chassis corner into the back net, yaw 0.4", (-5.179, 0.0, 0.4), (3.0, 3.0), ("chassis", "net_back")),
+    ("chassis front into the left net", (-5.25, 0.9875, np.pi / 2), (3.0, 3.0), ("chassis", "net_left")),
+    ("chassis front into the right net", (-5.25, -0.9875, -np.pi / 2), (3.0, 3.0), ("chassis", "net_right")),
+    ("ball into the back net", (0.0, 0.0, 0.0), (-5.403, 0.0), ("ball", "net_back")),
+    ("chassis clear, inside the gate", (-5.25, 0.0, np.pi / 2), (3.0, 3.0), ("chassis", "net_back")),
+)
+
+
+def test_mjx_finds_the_gate_contacts_c_mujoco_finds():
+    """Per case, MJX's collision of the pair against C MuJoCo's (mj_forward) at the same pose: the same depth and
+    normal at every point, and the same points up to where along the normal each puts them (C midway into the
+    overlap, MJX on one surface) and MJX's repeats of a point (box-box fills 4 slots where C finds 2)."""
+    import mujoco
+    from mujoco import mjx
+
+    env = envs_mjx.make("kick_ball")
+    m = env.mj_model
+    names = [m.geom(i).name for i in range(m.ngeom)]
+
+    def collide(qpos):
+        d = mjx.kinematics(env.mjx_model, mjx.make_data(env.mjx_model).replace(qpos=qpos))
+        d = mjx.collision(env.mjx_model, d)
+        c = getattr(d, "_impl", d).contact  # mjx 3.17 keeps the contacts there
+        return c.dist, c.geom, c.pos, c.frame[:, 0]
+
+    qpos = np.repeat(np.asarray(env.mjx_model.qpos0, np.float32)[None], len(NET_CASES), 0)
+    for i, (_, pose, ball, _) in enumerate(NET_CASES):
+        qpos[i, :3], qpos[i, 3:5] = pose, ball
+    dist, geom, pos, normal = map(np.asarray, jax.jit(jax.vmap(collide))(jnp.asarray(qpos)))
+    for i, (case, _, _, pair) in enumerate(NET_CASES):
+        d = mujoco.MjData(m)
+        d.qpos[:] = qpos[i]
+        mujoco.mj_forward(m, d)
+        ref = [(c.dist, c.pos.copy(), c.frame[:3].copy()) for c in d.contact[: d.ncon]
+               if {names[c.geom1], names[c.geom2]} == set(pair)]
+        ours = [(dist[i, j], pos[i, j], normal[i, j]) for j in range(dist.shape[1])
+                if {names[geom[i, j, 0]], names[geom[i, j, 1]]} == set(pair) and dist[i, j] < 0]
+        if "clear" in case:
+            assert not ref and not ours, case
+            continue
+        assert ref and len(ours) >= len(ref), (case, len(ref), len(ours))
+        for depth, p, n in ours:
+            # the nearest of C's points, once the normal component (where along it) is taken out
+            tangential = [np.linalg.norm((p - q) - np.dot(p - q, rn) * rn) for _, q, rn in ref]
+            k = int(np.argmin(tangential))
+            assert tangential[k] < 1e-3, (case, p, ref[k][1])
+            assert abs(depth - ref[k][0]) < 1e-5 and np.allclose(n, ref[k][2], atol=1e-5), (case, depth, ref[k])
+            assert abs(np.dot(p - ref[k][1], ref[k][2])) <= abs(ref[k][0]) + 1e-5, case
+        assert all(abs(r[0] + 0.03) < 1e-3 for r in ref), (case, [r[0] for r in ref])  # the poses' 3 cm
+        # every point C found, MJX found
+        assert all(min(np.linalg.norm((q - p) - np.dot(q - p, rn) * rn) for _, p, _ in ours) < 1e-3
+                   for _, q, rn in ref), case
