@@ -135,6 +135,20 @@ def test_extreme_and_nonfinite_actions_never_reach_the_physics(name):
     assert np.asarray(traj["nonfinite_physics"]).sum() == 0
 
 
+@pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
+def test_the_base_servos_follow_the_commanded_twist(name):
+    """v 1 m/s and omega 1 rad/s held 1 s in C MuJoCo under the task's physics (experiments/bench/
+    physics_agreement.py): forward speed and yaw rate within 1% of the command, the sideways slip (the servo's
+    lag as the body frame turns) under 0.02 m/s. Measured 2026-12-18: -0.07%, +0.57%, 0.013 m/s at the shipped
+    12.5 ms step; 0.026 m/s at the 25 ms step before it, which this bound refuses."""
+    from experiments.bench.physics_agreement import servo_tracking
+
+    t = servo_tracking(name)
+    assert abs(t["forward_rel_error"]) < 0.01 and abs(t["yaw_rate_rel_error"]) < 0.01, t
+    assert abs(t["lateral_m_per_s"]) < 0.02, t
+    assert abs(servo_tracking(name, timestep=0.025, n_substeps=4)["lateral_m_per_s"]) > 0.02  # the check can fail
+
+
 @pytest.mark.parametrize("name", list(SIZES))
 def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
     """Slot 0 of the shared rollout replayed in C MuJoCo under ORIGINAL_PHYSICS: the drift stays small over the

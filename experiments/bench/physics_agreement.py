@@ -7,7 +7,9 @@ For each task and episode: one initial state (the env's own reset), one sequence
 (c) by C MuJoCo with `ORIGINAL_PHYSICS` (the reference). Reported: the largest deviation from (c) over the
 episode's first 10 and 25 steps and over all of it, per quantity (arm joints in rad, puck/robot/ball in m).
 (a) vs (b) isolates MJX from the settings. For the diff-drive tasks, the robot's path under the fast settings
-is also compared with ideal diff-drive kinematics (exact arcs of the commanded twist). Writes
+is also compared with ideal diff-drive kinematics (exact arcs of the commanded twist) over the first 10 steps of
+the episodes whose chassis touches nothing in them, and the base's servos are held at a twist in C MuJoCo under
+the task's physics and under the 25 ms step shipped before 2026-12-16 (wall_check's STEP_VARIANTS). Writes
 experiments/results/physics_agreement.json and prints a table.
 """
 
@@ -24,6 +26,7 @@ import envs_mjx
 from envs_mjx.base import load_model, replace_config
 from envs_mjx.diff_drive import wheel_twist
 from experiments.bench.common import device_name, stamp, write_json
+from experiments.bench.wall_check import STEP_VARIANTS
 
 HOLD = 5
 
@@ -40,18 +43,50 @@ def quantities(name: str, qpos: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def c_rollout(model: mujoco.MjModel, substeps: int, data0, ctrls: np.ndarray) -> np.ndarray:
+def c_steps(model: mujoco.MjModel, substeps: int, data0, ctrls: np.ndarray):
+    """C MuJoCo from data0's qpos, qvel and mocap, each ctrl held `substeps` physics steps: yields the data after
+    each control step (the same object, stepped on)."""
     d = mujoco.MjData(model)
     d.qpos[:], d.qvel[:] = np.asarray(data0.qpos), np.asarray(data0.qvel)
     d.mocap_pos[:] = np.asarray(data0.mocap_pos)
     mujoco.mj_forward(model, d)
-    out = []
     for ctrl in ctrls:
         d.ctrl[:] = ctrl
         for _ in range(substeps):
             mujoco.mj_step(model, d)
-        out.append(d.qpos.copy())
-    return np.stack(out)
+        yield d
+
+
+def c_rollout(model: mujoco.MjModel, substeps: int, data0, ctrls: np.ndarray) -> np.ndarray:
+    return np.stack([d.qpos.copy() for d in c_steps(model, substeps, data0, ctrls)])
+
+
+def chassis_touches(model: mujoco.MjModel, substeps: int, data0, ctrls: np.ndarray) -> bool:
+    """Whether the robot's chassis touches anything (a wall, a distractor, the gate, the ball) after any of the
+    control steps."""
+    chassis = model.geom("chassis").id
+    return any(any(chassis in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
+               for d in c_steps(model, substeps, data0, ctrls))
+
+
+def servo_tracking(name: str, v: float = 1.0, omega: float = 1.0, seconds: float = 1.0, **overrides) -> dict:
+    """The base's servos against a held twist, in C MuJoCo under the task's physics (overrides: env config), from
+    rest at the origin with everything else out of reach: forward speed and yaw rate relative to the command, and
+    the lateral (sideways) speed in the body frame, averaged over the second half of the hold."""
+    env = envs_mjx.make(name, **overrides)
+    model = load_model(env.xml_name, env.config)
+    data0 = mujoco.MjData(model)
+    data0.mocap_pos[:, :2] += 100.0
+    if model.nq > 3:
+        data0.qpos[3:5] += 100.0  # KickBall's ball
+    steps = max(int(round(seconds / env.dt)), 2)
+    vel = []
+    for d in c_steps(model, env.config.n_substeps, data0, np.repeat([[v, 0.0, omega]], steps, axis=0)):
+        c, s = np.cos(d.qpos[2]), np.sin(d.qpos[2])
+        vel.append((c * d.qvel[0] + s * d.qvel[1], -s * d.qvel[0] + c * d.qvel[1], d.qvel[2]))
+    fwd, lat, yaw = np.mean(np.asarray(vel)[steps // 2:], axis=0)
+    return {"v": v, "omega": omega, "seconds": seconds, "forward_rel_error": float(fwd / v - 1.0),
+            "yaw_rate_rel_error": float(yaw / omega - 1.0), "lateral_m_per_s": float(lat)}
 
 
 def ideal_diff_drive(env, actions: np.ndarray) -> np.ndarray:
@@ -97,7 +132,7 @@ def agreement(name: str, steps: int = 100, episodes: int = 8, seed: int = 0) -> 
 
     ctrl_fn = jax.jit(env._ctrl)
     per_q: dict[str, dict[str, list]] = {}
-    ideal_err = []
+    ideal_err, free = [], 0
     for ep in range(episodes):
         data0, (q_mjx, done) = mjx_rollout(jax.random.PRNGKey(seed + 1 + ep), jnp.asarray(held[ep]))
         q_mjx, done = np.asarray(q_mjx), np.asarray(done)
@@ -117,9 +152,12 @@ def agreement(name: str, steps: int = 100, episodes: int = 8, seed: int = 0) -> 
             d["mjx_vs_original_all"].append(window_max(e_mjx, n))
             d["c_fast_vs_original_all"].append(window_max(e_set, n))
             d["mjx_vs_c_fast_all"].append(window_max(e_imp, n))
-        if name in ("goal_task", "kick_ball"):
-            # The robot's path against ideal kinematics, relative to the distance it drove (first contact-free
-            # stretch only makes sense: obstacles stop real robots and ideal ones alike, so use the first 10 steps).
+        if name in ("goal_task", "kick_ball") and not chassis_touches(fast_model, env.config.n_substeps, data0,
+                                                                      ctrls[:10]):
+            # The robot's path against ideal kinematics, relative to the distance it drove, over the first 10
+            # steps of the episodes whose chassis touches nothing in them (an obstacle stops the real robot, not
+            # the ideal one).
+            free += 1
             ideal = ideal_diff_drive(env, held[ep, :10])
             path = np.sum(np.linalg.norm(np.diff(np.vstack([[0, 0], ideal[:, :2]]), axis=0), axis=1))
             dev = np.max(np.linalg.norm(q_mjx[:10, :2] - ideal[:, :2], axis=1))
@@ -133,7 +171,9 @@ def agreement(name: str, steps: int = 100, episodes: int = 8, seed: int = 0) -> 
            "episodes": episodes, "steps": steps}
     if ideal_err:
         out["ideal_diff_drive_rel_error_10_steps"] = {"median": float(np.median(ideal_err)),
-                                                      "max": float(np.max(ideal_err))}
+                                                      "max": float(np.max(ideal_err)), "episodes": free}
+    if name in ("goal_task", "kick_ball"):
+        out["servo_tracking"] = {variant: servo_tracking(name, **o) for variant, o in STEP_VARIANTS.items()}
     return out
 
 
@@ -147,8 +187,10 @@ def main(argv=None):
     for t in args.tasks.split(","):
         name = envs_mjx.canonical_name(t)
         results[name] = agreement(name, args.steps, args.episodes)
-    write_json("physics_agreement.json", {**stamp(), "device": device_name(),
-                                          "command": "make agreement", "results": results})
+    command = (f"python -m experiments.bench.physics_agreement --tasks {args.tasks} --steps {args.steps} "
+               f"--episodes {args.episodes}")
+    write_json("physics_agreement.json", {**stamp(), "device": device_name(), "command": command,
+                                          "results": results})
     print(f"\nMJX fast settings vs C MuJoCo original settings (median over {args.episodes} episodes of max |error|)")
     print(f"{'task':10s} {'quantity':16s} {'<=10 steps':>11s} {'<=25 steps':>11s} {'episode':>9s} {'worst':>8s}"
           f" {'settings only':>14s} {'MJX vs C':>9s}")
@@ -159,8 +201,12 @@ def main(argv=None):
                   f"{m['mjx_vs_c_fast_all']:9.4f}")
         if "ideal_diff_drive_rel_error_10_steps" in r:
             e = r["ideal_diff_drive_rel_error_10_steps"]
-            print(f"{name:10s} path vs ideal diff-drive (10 steps): median {100 * e['median']:.2f}%  "
-                  f"max {100 * e['max']:.2f}% of distance driven")
+            print(f"{name:10s} path vs ideal diff-drive (10 steps, {e['episodes']} episodes touching nothing): "
+                  f"median {100 * e['median']:.2f}%  max {100 * e['max']:.2f}% of distance driven")
+        for variant, t in r.get("servo_tracking", {}).items():
+            print(f"{name:10s} servos, v {t['v']} m/s and omega {t['omega']} rad/s held {t['seconds']} s, {variant}: "
+                  f"forward {100 * t['forward_rel_error']:+.2f}%, yaw rate {100 * t['yaw_rate_rel_error']:+.2f}%, "
+                  f"lateral slip {t['lateral_m_per_s']:.4f} m/s")
 
 
 if __name__ == "__main__":
