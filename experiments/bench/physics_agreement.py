@@ -24,7 +24,7 @@ import numpy as np
 
 import envs_mjx
 from envs_mjx.base import load_model, replace_config
-from envs_mjx.diff_drive import wheel_twist
+from envs_mjx.diff_drive import rotate_to_body, wheel_twist
 from experiments.bench.common import device_name, stamp, write_json
 from experiments.bench.wall_check import STEP_VARIANTS
 
@@ -61,12 +61,10 @@ def c_rollout(model: mujoco.MjModel, substeps: int, data0, ctrls: np.ndarray) ->
     return np.stack([d.qpos.copy() for d in c_steps(model, substeps, data0, ctrls)])
 
 
-def chassis_touches(model: mujoco.MjModel, substeps: int, data0, ctrls: np.ndarray) -> bool:
-    """Whether the robot's chassis touches anything (a wall, a distractor, the gate, the ball) after any of the
-    control steps."""
+def chassis_touches(model: mujoco.MjModel, d: mujoco.MjData) -> bool:
+    """Whether the robot's chassis touches anything (a wall, a distractor, the gate, the ball) in d."""
     chassis = model.geom("chassis").id
-    return any(any(chassis in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
-               for d in c_steps(model, substeps, data0, ctrls))
+    return any(chassis in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
 
 
 def servo_tracking(name: str, v: float = 1.0, omega: float = 1.0, seconds: float = 1.0, **overrides) -> dict:
@@ -80,11 +78,11 @@ def servo_tracking(name: str, v: float = 1.0, omega: float = 1.0, seconds: float
     if model.nq > 3:
         data0.qpos[3:5] += 100.0  # KickBall's ball
     steps = max(int(round(seconds / env.dt)), 2)
-    vel = []
-    for d in c_steps(model, env.config.n_substeps, data0, np.repeat([[v, 0.0, omega]], steps, axis=0)):
-        c, s = np.cos(d.qpos[2]), np.sin(d.qpos[2])
-        vel.append((c * d.qvel[0] + s * d.qvel[1], -s * d.qvel[0] + c * d.qvel[1], d.qvel[2]))
-    fwd, lat, yaw = np.mean(np.asarray(vel)[steps // 2:], axis=0)
+    qs = [(d.qpos[:3].copy(), d.qvel[:3].copy())
+          for d in c_steps(model, env.config.n_substeps, data0, np.repeat([[v, 0.0, omega]], steps, axis=0))]
+    qpos, qvel = (np.asarray(x)[steps // 2:] for x in zip(*qs, strict=True))
+    fwd, lat = np.mean(np.asarray(rotate_to_body(jnp.asarray(qvel[:, :2]), jnp.asarray(qpos[:, 2]))), axis=0)
+    yaw = np.mean(qvel[:, 2])
     return {"v": v, "omega": omega, "seconds": seconds, "forward_rel_error": float(fwd / v - 1.0),
             "yaw_rate_rel_error": float(yaw / omega - 1.0), "lateral_m_per_s": float(lat)}
 
@@ -139,7 +137,11 @@ def agreement(name: str, steps: int = 100, episodes: int = 8, seed: int = 0) -> 
         n = int(np.argmax(done > 0)) + 1 if done.any() else steps  # compare up to the episode's end
         ctrls = np.stack([np.asarray(ctrl_fn(jnp.asarray(a))) for a in held[ep, :n]])
         q_orig = c_rollout(orig_model, orig_cfg.n_substeps, data0, ctrls)
-        q_fast_c = c_rollout(fast_model, env.config.n_substeps, data0, ctrls)
+        # One C pass under the fast settings gives the path and, for the ideal-path figure, its contacts.
+        fast_c_steps = [(d.qpos.copy(), chassis_touches(fast_model, d))
+                        for d in c_steps(fast_model, env.config.n_substeps, data0, ctrls)]
+        q_fast_c = np.stack([q for q, _ in fast_c_steps])
+        touched_10 = any(t for _, t in fast_c_steps[:10])
         ref, fast, fast_c = (quantities(name, q) for q in (q_orig, q_mjx[:n], q_fast_c))
         for k in ref:
             e_mjx = np.max(np.abs(fast[k] - ref[k]), axis=-1)
@@ -152,8 +154,7 @@ def agreement(name: str, steps: int = 100, episodes: int = 8, seed: int = 0) -> 
             d["mjx_vs_original_all"].append(window_max(e_mjx, n))
             d["c_fast_vs_original_all"].append(window_max(e_set, n))
             d["mjx_vs_c_fast_all"].append(window_max(e_imp, n))
-        if name in ("goal_task", "kick_ball") and not chassis_touches(fast_model, env.config.n_substeps, data0,
-                                                                      ctrls[:10]):
+        if name in ("goal_task", "kick_ball") and not touched_10:
             # The robot's path against ideal kinematics, relative to the distance it drove, over the first 10
             # steps of the episodes whose chassis touches nothing in them (an obstacle stops the real robot, not
             # the ideal one).
