@@ -6,6 +6,7 @@ config dataclass (`envs_mjx.config_class(name)`); an unknown name or field raise
 
 from __future__ import annotations
 
+import functools
 import os
 from importlib import metadata
 
@@ -56,9 +57,21 @@ def config_class(name: str) -> type[TaskConfig]:
 
 
 def make(name: str, **overrides) -> MjxEnv:
-    """The task `name` with its paper defaults, changed by `overrides` (fields of its config)."""
+    """The task `name` with its paper defaults, changed by `overrides` (fields of its config). The same config
+    gives the same instance (an env is immutable: its reset and step are pure), so that every program built on
+    it reuses the traces of its jitted reset and step (envs_mjx/base.py)."""
     cls = REGISTRY[canonical_name(name)]
-    return cls(replace_config(cls.config_cls(), overrides))
+    config = replace_config(cls.config_cls(), overrides)
+    try:
+        hash(config)
+    except TypeError:  # a field given as an unhashable value (a list): a fresh instance
+        return cls(config)
+    return _instance(cls, config)
+
+
+@functools.lru_cache(maxsize=64)
+def _instance(cls: type[MjxEnv], config: TaskConfig) -> MjxEnv:
+    return cls(config)
 
 
 __all__ = [

@@ -123,6 +123,13 @@ class MjxEnv(Env):
         device = jax.local_devices()[0]
         self.mjx_model = mjx.put_model(self.mj_model, impl="jax", device=device)
         self._init_data = mjx.make_data(self.mjx_model, device=device)
+        # Jitted once per instance. A program that resets or steps this env (a training chunk, an evaluation, a
+        # rollout) then holds a call to these, and jax reuses their traces (and their vmaps, per batch size)
+        # instead of tracing MJX's physics again for every program (a small batched run on 2 CPU cores: 30% less
+        # CPU time). The call is inlined when compiled: a GoalTask rollout gives the same states, bit for bit,
+        # in the same time.
+        self._jit_reset = jax.jit(self._reset)
+        self._jit_step = jax.jit(self._step)
 
     # --- brax contract -------------------------------------------------------------------------------------
     @property
@@ -153,6 +160,12 @@ class MjxEnv(Env):
     _action_size: ClassVar[int]
 
     def reset(self, rng: jax.Array) -> State:
+        return self._jit_reset(rng)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        return self._jit_step(state, action)
+
+    def _reset(self, rng: jax.Array) -> State:
         qpos, qvel, mocap_pos, info = self._reset_task(rng)
         data = self._init_data.replace(qpos=qpos, qvel=qvel, mocap_pos=mocap_pos)
         with self._solver_loop():
@@ -162,7 +175,7 @@ class MjxEnv(Env):
         metrics = {name: zero for name in ("success", "nonfinite_action", "nonfinite_physics", *self.task_metrics)}
         return State(data, obs, zero, zero, metrics, info)
 
-    def step(self, state: State, action: jax.Array) -> State:
+    def _step(self, state: State, action: jax.Array) -> State:
         action, bad_action = sanitize_action(action)
         old = state.pipeline_state
         data = self._physics(old, self._ctrl(action))
