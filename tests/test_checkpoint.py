@@ -123,6 +123,19 @@ def test_resumed_run_is_the_same_run(runs):
         np.testing.assert_array_equal(np.asarray(ea[k]), np.asarray(eb[k]))
 
 
+def test_a_restored_state_runs_the_programs_a_fresh_one_compiled(runs):
+    """jit lowers committed and uncommitted arguments to different programs, and orbax commits what it restores:
+    unless a fresh state is committed too (hidio_jax/loop.py, Trainer.init), every resume compiles its chunk and
+    its evaluation again instead of loading the fresh run's from the compilation cache."""
+    full, _ = runs
+    _template.run = full
+    exp, template, cfg = _template()
+    restored, _ = ckpt.restore(str(full), template, cfg)
+    key = jax.random.PRNGKey(3)
+    assert exp.trainer.chunk.lower(restored).as_text() == exp.trainer.chunk.lower(template).as_text()
+    assert exp.evaluate.lower(restored.agent, key).as_text() == exp.evaluate.lower(template.agent, key).as_text()
+
+
 def test_a_save_cut_short_leaves_the_last_complete_checkpoint(runs, tmp_path):
     """orbax writes a step under a temporary name and renames it when complete; a kill mid-save leaves that
     temporary directory behind, half written. Here one is made by hand: the latest complete step still restores."""
