@@ -84,11 +84,12 @@ class Trainer:
                         jnp.zeros((), jnp.int32))
         # Donation needs every leaf in its own buffer; init shares some (a target network starts as its online
         # copy, a reset returns one zeros array under several names), so each leaf gets its own copy once (a
-        # device copy: jnp.array(x, copy=True) would compile a program per shape). The copies are committed to
-        # this process's first device, as a restored checkpoint's arrays are: jit lowers committed and
-        # uncommitted arguments to different programs, so a resumed run would otherwise compile its chunk (and
-        # its evaluation) again, twice, rather than load the fresh run's from the compilation cache.
-        device = jax.local_devices()[0]
+        # device copy: jnp.array(x, copy=True) would compile a program per shape). On one device the copies are
+        # committed to it, as a restored checkpoint's arrays are: jit lowers committed and uncommitted arguments
+        # to different programs, so a resumed run would otherwise compile its chunk (and its evaluation) again,
+        # twice, rather than load the fresh run's from the compilation cache. On a mesh, placing commits them
+        # (from uncommitted copies: with several processes, committed ones would be a cross-host transfer).
+        device = jax.local_devices()[0] if self.mesh is None else None
         ts = jax.tree_util.tree_map(lambda x: jax.device_put(x, device, may_alias=False), ts)
         return ts if self.mesh is None else parallel.place(ts, self.mesh, self.state_specs(ts))
 
