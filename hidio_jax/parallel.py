@@ -17,12 +17,48 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 AXIS = "dev"
 
 
-def make_mesh(devices: int) -> Mesh:
+def check_devices(devices: int) -> None:
     available = jax.devices()
+    if jax.process_count() > 1 and devices != len(available):
+        # the mesh is jax.devices()[:devices]: fewer would leave some processes without a device of their own
+        raise ValueError(f"loop.devices={devices}: with {jax.process_count()} processes (jax.distributed) the run "
+                         f"spans every device; valid: {len(available)}")
     if not 1 <= devices <= len(available):
         raise ValueError(f"loop.devices={devices}: this process sees {len(available)} device(s) "
                          f"({available[0].platform}); valid: 1..{len(available)}")
-    return Mesh(np.asarray(available[:devices]), (AXIS,))
+
+
+def make_mesh(devices: int) -> Mesh:
+    check_devices(devices)
+    return Mesh(np.asarray(jax.devices()[:devices]), (AXIS,))
+
+
+def meet_processes(timeout_s: int = 1800) -> None:
+    """With several processes (jax.distributed): wait until all of them get here, then run one collective over
+    every device, so that XLA:CPU's Gloo sets up its communicator while the processes are in step. Gloo gives up
+    on that set-up when the processes reach their first collective more than 30 s apart (a key-value deadline that
+    --xla_cpu_collective_timeout_seconds does not move; jax 0.10.2), and processes that compile the training step,
+    import TensorBoard or write the run's files each at their own pace can be that far apart on a busy host. Once it
+    is set up, later collectives (orbax's barriers among them) wait as long as they must. One process: nothing."""
+    global _met
+    if jax.process_count() == 1 or _met:
+        return
+    from orbax.checkpoint import multihost as ocp_multihost
+
+    mesh = Mesh(np.asarray(jax.devices()), (AXIS,))
+    ones = jax.make_array_from_process_local_data(NamedSharding(mesh, PartitionSpec(AXIS)),
+                                                  np.ones(jax.local_device_count(), np.int32))
+    # compiled before the barrier: no process compiles between it and the collective
+    count = jax.jit(shard_map(lambda x: jax.lax.psum(x, AXIS), mesh, PartitionSpec(AXIS), PartitionSpec(AXIS)))
+    count = count.lower(ones).compile()
+    ocp_multihost.get_barrier_sync_fn()(key="hidio_jax_meet_processes", timeout_ms=timeout_s * 1000)
+    counted = int(np.asarray(count(ones).addressable_shards[0].data)[0])
+    if counted != jax.device_count():
+        raise RuntimeError(f"meet_processes: a psum over the {jax.device_count()} devices gave {counted}")
+    _met = True
+
+
+_met = False  # this process's processes have met (their communicator is set up)
 
 
 def pmean(tree, axis: str | None):

@@ -23,7 +23,7 @@ import time
 import jax
 
 import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
-from hidio_jax import compile_cache
+from hidio_jax import compile_cache, parallel
 from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
@@ -89,6 +89,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     ends past it, with a checkpoint there, so that a job cut at a fixed wall-clock (a GPU command) loses nothing."""
     from hidio_jax import checkpoint as ckpt
 
+    parallel.meet_processes()  # before the first collective (orbax's, the chunk's): with jax.distributed only
     exp = build(cfg)
     os.makedirs(run_dir, exist_ok=True)
     write_json_atomic(os.path.join(run_dir, "config.json"),

@@ -117,7 +117,11 @@ def background_findings(config, path: str, timeout_s: float = 1500) -> dict:
         with open(os.path.join(out, name)) as f:
             return f.read()
 
-    assert proc.returncode == 0, read("stdout")[-3000:] + read("stderr")[-3000:]
+    if proc.returncode != 0:
+        err = read("stderr")
+        # the reason first and last: CI shows the short summary and the tail of the output
+        reason = f"{BACKGROUND[path][0]} exited {proc.returncode}: {(err.strip().splitlines() or [''])[-1][:300]}"
+        pytest.fail(f"{reason}\n{read('stdout')[-3000:]}{err[-3000:]}\n{reason}")
     return json.loads(read("stdout").strip().splitlines()[-1])
 
 

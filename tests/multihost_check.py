@@ -1,6 +1,8 @@
 """Run by tests/test_multihost.py in the background (conftest.BACKGROUND): `python -m hidio_jax.train --distributed`
 as two processes of one CPU device each, beside one process of two devices, to 256 env steps; then both resumed
-from their checkpoints to 512. Prints one JSON line: both runs' records and what the processes wrote.
+from their checkpoints to 512. Beside the first stage, two processes that reach their first collective
+LATE_S apart, as a slow compile on a busy host puts them (parallel.meet_processes). Prints one JSON line: both
+runs' records, what the processes wrote and what the late pair computed.
 
     XLA_FLAGS=--xla_cpu_use_fusion_emitters=false python -m tests.multihost_check <tmp dir>
 """
@@ -10,6 +12,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLAGS = ["--env", "reacher", "--algo", "sac", "--devices", "2", "--no-progress",
@@ -18,6 +21,7 @@ FLAGS = ["--env", "reacher", "--algo", "sac", "--devices", "2", "--no-progress",
                         "loop.eval_every=256", "loop.eval_episodes=2", "loop.checkpoint_every=256")
            for a in ("--set", kv)]]
 TIMING = {"env_steps_per_s", "wall_s", "total_wall_s"}
+LATE_S = 40  # past the 30 s in which XLA:CPU's Gloo sets up its communicator
 
 
 def free_port() -> int:
@@ -26,12 +30,67 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def train(args, devices_here: int, log: str) -> subprocess.Popen:
+def spawn(module_args: list[str], devices_here: int, log: str) -> subprocess.Popen:
     env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices_here} "
                                       "--xla_cpu_use_fusion_emitters=false"}
     with open(log, "w") as out:
-        return subprocess.Popen([sys.executable, "-m", "hidio_jax.train", *args], cwd=ROOT, env=env, stdout=out,
+        return subprocess.Popen([sys.executable, "-m", *module_args], cwd=ROOT, env=env, stdout=out,
                                 stderr=subprocess.STDOUT)
+
+
+def train(args, devices_here: int, log: str) -> subprocess.Popen:
+    return spawn(["hidio_jax.train", *args], devices_here, log)
+
+
+def late_pair(out: str) -> dict[str, subprocess.Popen]:
+    """Two processes of `late` below, of one device each."""
+    port = free_port()
+    return {f"late{i}": spawn(["tests.multihost_check", "--late", str(i), str(port)], 1,
+                              os.path.join(out, f"late{i}.log")) for i in range(2)}
+
+
+def late(process_id: int, port: int) -> None:
+    """One process of the late pair: meet the other (train.run's first step), then a gradient-style psum."""
+    import jax
+    import numpy as np
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    from hidio_jax import parallel
+
+    jax.distributed.initialize(f"localhost:{port}", 2, process_id)
+    jax.devices()  # the backend: its creation waits for every process (the topology exchange)
+    if process_id == 1:
+        time.sleep(LATE_S)
+    parallel.meet_processes()
+    mesh = Mesh(np.asarray(jax.devices()), (parallel.AXIS,))
+    x = jax.make_array_from_process_local_data(NamedSharding(mesh, PartitionSpec(parallel.AXIS)),
+                                               np.full(1, process_id + 1.0, np.float32))
+    total = jax.jit(parallel.shard_map(lambda v: jax.lax.psum(v, parallel.AXIS), mesh, PartitionSpec(parallel.AXIS),
+                                       PartitionSpec(parallel.AXIS)))(x)
+    try:  # a mesh that leaves a process out
+        parallel.check_devices(1)
+        refused = ""
+    except ValueError as e:
+        refused = str(e)
+    print(json.dumps({"psum": float(np.asarray(total.addressable_shards[0].data)[0]), "refused": refused}),
+          flush=True)
+
+
+def wait(procs: dict[str, subprocess.Popen], out: str) -> None:
+    for name, p in procs.items():
+        try:
+            p.wait(timeout=600)
+        except subprocess.TimeoutExpired:
+            for q in procs.values():
+                q.kill()
+            raise
+        if p.returncode != 0:
+            with open(os.path.join(out, f"{name}.log")) as f:
+                text = f.read()
+            errors = [ln for ln in text.splitlines() if "Error" in ln or "error:" in ln]
+            # the last line first reaches CI's tail of the output: the first error named, not a stack dump
+            sys.exit(f"{name} failed (exit {p.returncode}):\n{text[-3000:]}\n{name} failed: "
+                     f"{errors[0][:400] if errors else 'exit ' + str(p.returncode)}")
 
 
 def stage(out: str, steps: int, resume: bool) -> None:
@@ -45,16 +104,12 @@ def stage(out: str, steps: int, resume: bool) -> None:
                                      "--num-processes", "2", "--process-id", str(i)], 1,
                                     os.path.join(out, f"p{i}_{steps}.log")) for i in range(2)}
     procs[f"one_{steps}"] = train(args("one"), 2, os.path.join(out, f"one_{steps}.log"))
-    for name, p in procs.items():
-        try:
-            p.wait(timeout=600)
-        except subprocess.TimeoutExpired:
-            for q in procs.values():
-                q.kill()
-            raise
-        if p.returncode != 0:
-            with open(os.path.join(out, f"{name}.log")) as f:
-                sys.exit(f"{name} failed:\n{f.read()[-3000:]}")
+    wait(procs, out)
+
+
+def late_result(out: str, i: int) -> dict:
+    with open(os.path.join(out, f"late{i}.log")) as f:
+        return json.loads([ln for ln in f.read().splitlines() if ln.startswith("{")][-1])
 
 
 def records(d: str) -> list[dict]:
@@ -62,12 +117,16 @@ def records(d: str) -> list[dict]:
         return [{k: v for k, v in json.loads(line).items() if k not in TIMING} for line in f]
 
 
-if __name__ == "__main__":
+if __name__ == "__main__" and sys.argv[1] == "--late":
+    late(int(sys.argv[2]), int(sys.argv[3]))
+elif __name__ == "__main__":
     out = sys.argv[1]
+    pair = late_pair(out)
     stage(out, 256, resume=False)
+    wait(pair, out)
     stage(out, 512, resume=True)
     with open(os.path.join(out, "p1_512.log")) as f:
         p1_resumed = "resumed from" in f.read()
     print(json.dumps({"two": records(os.path.join(out, "two")), "one": records(os.path.join(out, "one")),
-                      "p1_resumed": p1_resumed,
+                      "p1_resumed": p1_resumed, "late": [late_result(out, i) for i in range(2)],
                       "checkpoints": sorted(os.listdir(os.path.join(out, "two", "checkpoints")))}))
