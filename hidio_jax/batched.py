@@ -105,7 +105,15 @@ class BatchedRuns:
             runs, steps_runs = P(parallel.AXIS), P(None, parallel.AXIS)  # state [R, ...]; metrics [T, R]
             chunk = parallel.shard_map(chunk, self.mesh, (runs,), (runs, steps_runs))
             evaluate = parallel.shard_map(evaluate, self.mesh, (runs, runs), runs)
-        object.__setattr__(self, "chunk", jax.jit(chunk, donate_argnums=0))
+        chunk = jax.jit(chunk, donate_argnums=0)
+        if self.mesh is not None:
+            jitted = chunk
+
+            def chunk(ts):  # its zero-size leaves back on the run axis: the next call then runs the same program
+                out, metrics = jitted(ts)
+                return parallel.place_empty(out, self.mesh, jax.tree_util.tree_map(lambda _: runs, out)), metrics
+
+        object.__setattr__(self, "chunk", chunk)
         object.__setattr__(self, "evaluate", jax.jit(evaluate))
 
     @property

@@ -5,7 +5,8 @@ never leaves its device) and samples its own part of the batch (batch_size / dev
 states are replicated and gradients are averaged across the axis (`pmean`), so every device takes the same step
 and the update equals one on the global batch (its mean over equal parts). The loop body runs under `shard_map`;
 on one device there is no mesh and the helpers below are the identity, so that path is the code as written.
-Multi-host: call `jax.distributed.initialize()` before anything else; `jax.devices()` is then every host's.
+Multi-host: call `jax.distributed.initialize()` before anything else; `jax.devices()` is then every host's, and
+`meet_processes()` before the first collective.
 """
 
 from __future__ import annotations
@@ -93,6 +94,15 @@ def replicated(tree):
 def place(tree, mesh: Mesh, specs):
     """Put a tree on the mesh as its specs say (from one device or the host)."""
     return jax.tree_util.tree_map(lambda x, s: jax.device_put(x, NamedSharding(mesh, s)), tree, specs)
+
+
+def place_empty(tree, mesh: Mesh, specs):
+    """A jitted function's outputs with their zero-size leaves put where `specs` say: jit hands zero-size arrays back
+    replicated whatever the out_specs (jax 0.10.2; MJX's state has dozens, [envs, 0, ...]), so a state that comes out
+    of a sharded chunk would lower to another program than the one that went in, and every run on a mesh compiled
+    its chunk twice. Placing a zero-size array moves no data."""
+    return jax.tree_util.tree_map(lambda x, s: jax.device_put(x, NamedSharding(mesh, s)) if x.size == 0 else x,
+                                  tree, specs)
 
 
 def shard_map(fn, mesh: Mesh, in_specs, out_specs):

@@ -53,8 +53,8 @@ def learner_split_check() -> dict:
 
 
 def replicas_check() -> dict:
-    """SAC on 4 devices, one trained chunk: every device holds the same params (they are replicated by the
-    gradient average, not by a check), and each its own envs."""
+    """SAC on 4 devices, two chunks: every device holds the same params (they are replicated by the gradient
+    average, not by a check), each its own envs, and the second chunk ran the first one's program."""
     from hidio_jax.experiment import build
 
     cfg = config_lib.experiment_config("reacher", "sac", {
@@ -63,12 +63,14 @@ def replicas_check() -> dict:
         "loop.iterations_per_call": 3})
     exp = build(cfg)
     state, m = exp.trainer.chunk(exp.trainer.init(jax.random.PRNGKey(0)))
+    state, m = exp.trainer.chunk(state)  # a chunk's output runs the program its input compiled
     agree = all(all(np.array_equal(np.asarray(leaf.addressable_shards[0].data), np.asarray(sh.data))
                     for sh in leaf.addressable_shards) for leaf in jax.tree_util.tree_leaves(state.agent))
     obs = [np.asarray(sh.data) for sh in state.env_state.obs.addressable_shards]
     return {"params_agree": agree, "env_shards": [o.shape[0] for o in obs],
             "envs_differ": not np.array_equal(obs[0], obs[1]), "env_steps": int(state.env_steps),
-            "trained": float(m["trained"][-1]), "local_batch": exp.trainer.agent.batch_size}
+            "trained": float(m["trained"][-1]), "local_batch": exp.trainer.agent.batch_size,
+            "chunk_programs": exp.trainer._cache["sharded_chunk"]._cache_size()}
 
 
 def training_check(out: str) -> dict:

@@ -27,7 +27,12 @@ def test_devices_agree_on_params_and_split_the_envs(findings):
     f = findings["replicas"]
     assert f["params_agree"] and f["trained"] == 1.0
     assert f["env_shards"] == [2, 2, 2, 2] and f["envs_differ"]
-    assert f["env_steps"] == 3 * 8 * 8 and f["local_batch"] == 8
+    assert f["env_steps"] == 2 * 3 * 8 * 8 and f["local_batch"] == 8
+
+
+def test_a_chunk_on_the_mesh_compiles_once(findings):
+    # jit hands zero-size leaves back replicated: without parallel.place_empty the second chunk compiled again
+    assert findings["replicas"]["chunk_programs"] == 1
 
 
 def test_four_device_hidio_run_resumes_bit_for_bit(findings):
