@@ -100,20 +100,13 @@ class BatchedRuns:
         return cls(configs, base.env, agent, run_agents, trainer, evaluate_one, mesh)
 
     def __post_init__(self):
-        chunk, evaluate = self._chunk, jax.vmap(self.evaluate_one)
+        chunk, evaluate, placed = self._chunk, jax.vmap(self.evaluate_one), {}
         if self.mesh is not None:
             runs, steps_runs = P(parallel.AXIS), P(None, parallel.AXIS)  # state [R, ...]; metrics [T, R]
             chunk = parallel.shard_map(chunk, self.mesh, (runs,), (runs, steps_runs))
             evaluate = parallel.shard_map(evaluate, self.mesh, (runs, runs), runs)
-        chunk = jax.jit(chunk, donate_argnums=0)
-        if self.mesh is not None:
-            jitted = chunk
-
-            def chunk(ts):  # its zero-size leaves back on the run axis: the next call then runs the same program
-                out, metrics = jitted(ts)
-                return parallel.place_empty(out, self.mesh, jax.tree_util.tree_map(lambda _: runs, out)), metrics
-
-        object.__setattr__(self, "chunk", chunk)
+            placed = {"out_shardings": parallel.shardings(self.mesh, (runs, steps_runs))}  # see parallel.shardings
+        object.__setattr__(self, "chunk", jax.jit(chunk, donate_argnums=0, **placed))
         object.__setattr__(self, "evaluate", jax.jit(evaluate))
 
     @property

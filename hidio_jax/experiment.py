@@ -33,6 +33,7 @@ def make_agent(cfg: ExperimentConfig, env: envs_mjx.MjxEnv):
 def build(cfg: ExperimentConfig, env: envs_mjx.MjxEnv | None = None) -> Experiment:
     """env: the task, if not the registry's `cfg.env` with `cfg.env_overrides` (a wrapped one, for experiments)."""
     cfg.validate()
+    parallel.check_devices(cfg.loop.devices)  # also loop.devices=1, which makes no mesh
     env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides)) if env is None else env
     benv = envs_mjx.AutoResetBatchEnv(env, cfg.loop.num_envs, reset_every_step=cfg.loop.reset_every_step)
     if cfg.loop.action_repeat > 1:

@@ -155,14 +155,13 @@ class Trainer:
         return jax.lax.scan(lambda s, _: self.iteration(s), ts, None, length=self.scan_iterations)
 
     def _sharded_chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
-        if "sharded_chunk" not in self._cache:  # the specs follow the state's structure, known from the first state
-            specs = self.state_specs(ts)
-            self._cache["sharded_chunk"] = jax.jit(parallel.shard_map(self._chunk, self.mesh, (specs,),
-                                                                      (specs, jax.sharding.PartitionSpec())),
-                                                   donate_argnums=0)
-            self._cache["state_specs"] = specs
-        out, metrics = self._cache["sharded_chunk"](ts)
-        return parallel.place_empty(out, self.mesh, self._cache["state_specs"]), metrics
+        fn = self._cache.get("sharded_chunk")
+        if fn is None:  # the specs follow the state's structure, known from the first state
+            out_specs = (self.state_specs(ts), jax.sharding.PartitionSpec())
+            fn = jax.jit(parallel.shard_map(self._chunk, self.mesh, (out_specs[0],), out_specs),
+                         out_shardings=parallel.shardings(self.mesh, out_specs), donate_argnums=0)
+            self._cache["sharded_chunk"] = fn
+        return fn(ts)
 
     def __post_init__(self):
         # One jitted chunk per Trainer, made once: a fresh jax.jit per call would compile again.

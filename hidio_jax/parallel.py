@@ -96,13 +96,13 @@ def place(tree, mesh: Mesh, specs):
     return jax.tree_util.tree_map(lambda x, s: jax.device_put(x, NamedSharding(mesh, s)), tree, specs)
 
 
-def place_empty(tree, mesh: Mesh, specs):
-    """A jitted function's outputs with their zero-size leaves put where `specs` say: jit hands zero-size arrays back
-    replicated whatever the out_specs (jax 0.10.2; MJX's state has dozens, [envs, 0, ...]), so a state that comes out
-    of a sharded chunk would lower to another program than the one that went in, and every run on a mesh compiled
-    its chunk twice. Placing a zero-size array moves no data."""
-    return jax.tree_util.tree_map(lambda x, s: jax.device_put(x, NamedSharding(mesh, s)) if x.size == 0 else x,
-                                  tree, specs)
+def shardings(mesh: Mesh, specs):
+    """The NamedShardings of a tree of specs: a jit's out_shardings. Declared, because jit hands zero-size outputs
+    back replicated whatever the shard_map's out_specs say (jax 0.10.2; MJX's state has dozens, [envs, 0, ...]):
+    a state out of a sharded chunk would then lower to another program than the one that went in, and every run on
+    a mesh compiled its chunk twice."""
+    return jax.tree_util.tree_map(lambda s: NamedSharding(mesh, s), specs,
+                                  is_leaf=lambda s: isinstance(s, PartitionSpec))
 
 
 def shard_map(fn, mesh: Mesh, in_specs, out_specs):

@@ -55,7 +55,9 @@ def late(process_id: int, port: int) -> None:
     import numpy as np
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+    from hidio_jax import config as config_lib
     from hidio_jax import parallel
+    from hidio_jax.experiment import build
 
     jax.distributed.initialize(f"localhost:{port}", 2, process_id)
     jax.devices()  # the backend: its creation waits for every process (the topology exchange)
@@ -67,8 +69,8 @@ def late(process_id: int, port: int) -> None:
                                                np.full(1, process_id + 1.0, np.float32))
     total = jax.jit(parallel.shard_map(lambda v: jax.lax.psum(v, parallel.AXIS), mesh, PartitionSpec(parallel.AXIS),
                                        PartitionSpec(parallel.AXIS)))(x)
-    try:  # a mesh that leaves a process out
-        parallel.check_devices(1)
+    try:  # a run that leaves a process out (refused before any env is made)
+        build(config_lib.experiment_config("reacher", "sac", {"loop.devices": 1}))
         refused = ""
     except ValueError as e:
         refused = str(e)

@@ -31,7 +31,7 @@ def test_devices_agree_on_params_and_split_the_envs(findings):
 
 
 def test_a_chunk_on_the_mesh_compiles_once(findings):
-    # jit hands zero-size leaves back replicated: without parallel.place_empty the second chunk compiled again
+    # jit hands zero-size leaves back replicated: without declared out_shardings the second chunk compiled again
     assert findings["replicas"]["chunk_programs"] == 1
 
 
