@@ -21,7 +21,8 @@ def versions() -> dict:
 
 
 def write_json_atomic(path: str, payload) -> None:
-    tmp = path + ".tmp"
+    # A temporary file of this process's own: another writer of the same path cannot rename it away mid-write.
+    tmp = f"{path}.{os.getpid()}.tmp"
     with open(tmp, "w") as f:
         json.dump(payload, f, indent=2)
     os.replace(tmp, path)

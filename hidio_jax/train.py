@@ -92,8 +92,9 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     parallel.meet_processes()  # before the first collective (orbax's, the chunk's): with jax.distributed only
     exp = build(cfg)
     os.makedirs(run_dir, exist_ok=True)
-    write_json_atomic(os.path.join(run_dir, "config.json"),
-                      {**cfg.to_dict(), "config_hash": cfg.hash(), "versions": versions()})
+    if jax.process_index() == 0:  # the run's files are process 0's (run_log.RunLog): two writers race on one file
+        write_json_atomic(os.path.join(run_dir, "config.json"),
+                          {**cfg.to_dict(), "config_hash": cfg.hash(), "versions": versions()})
     print(describe(cfg), flush=True)
     state = exp.trainer.init(jax.random.PRNGKey(cfg.loop.seed))
     replay_mb = rb.nbytes(state.replay) / 2**20

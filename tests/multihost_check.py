@@ -1,6 +1,6 @@
 """Run by tests/test_multihost.py in the background (conftest.BACKGROUND): `python -m hidio_jax.train --distributed`
-as two processes of one CPU device each, beside one process of two devices, to 256 env steps; then both resumed
-from their checkpoints to 512. Beside the first stage, two processes that reach their first collective
+as two processes of one CPU device each to 256 env steps, then resumed from their checkpoint to 512, against one
+process of two devices straight to 512. Beside the first stage, two processes that reach their first collective
 LATE_S apart, as a slow compile on a busy host puts them (parallel.meet_processes). Prints one JSON line: both
 runs' records, what the processes wrote and what the late pair computed.
 
@@ -18,7 +18,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLAGS = ["--env", "reacher", "--algo", "sac", "--devices", "2", "--no-progress",
          *[a for kv in ("loop.num_envs=8", "loop.rollout_length=8", "loop.updates_per_iteration=2",
                         "sac.batch_size=32", "sac.hidden=16,16", "loop.warmup_steps=64", "loop.replay_size=512",
-                        "loop.eval_every=256", "loop.eval_episodes=2", "loop.checkpoint_every=256")
+                        "loop.eval_every=256", "loop.eval_episodes=2", "loop.checkpoint_every=256",
+                        # 256 env steps a chunk whatever --steps says: one chunk program for every process and stage
+                        "loop.iterations_per_call=4")
            for a in ("--set", kv)]]
 TIMING = {"env_steps_per_s", "wall_s", "total_wall_s"}
 LATE_S = 40  # past the 30 s in which XLA:CPU's Gloo sets up its communicator
@@ -96,16 +98,16 @@ def wait(procs: dict[str, subprocess.Popen], out: str) -> None:
 
 
 def stage(out: str, steps: int, resume: bool) -> None:
-    """The 2-process run and the 1-process reference, side by side, to `steps` env steps."""
-    def args(name):
-        where = ["--resume", os.path.join(out, name)] if resume else [*FLAGS, "--run", os.path.join(out, name)]
-        return [*where, "--steps", str(steps)]
-
+    """The 2-process run to `steps` env steps (from scratch, or resumed from its checkpoint); beside the first, the
+    1-process reference straight to 2 * `steps`: the cut and resumed run must give the unbroken run's records."""
+    where = ["--resume", os.path.join(out, "two")] if resume else [*FLAGS, "--run", os.path.join(out, "two")]
     port = free_port()
-    procs = {f"p{i}_{steps}": train([*args("two"), "--distributed", "--coordinator", f"localhost:{port}",
-                                     "--num-processes", "2", "--process-id", str(i)], 1,
+    procs = {f"p{i}_{steps}": train([*where, "--steps", str(steps), "--distributed", "--coordinator",
+                                     f"localhost:{port}", "--num-processes", "2", "--process-id", str(i)], 1,
                                     os.path.join(out, f"p{i}_{steps}.log")) for i in range(2)}
-    procs[f"one_{steps}"] = train(args("one"), 2, os.path.join(out, f"one_{steps}.log"))
+    if not resume:
+        procs["one"] = train([*FLAGS, "--run", os.path.join(out, "one"), "--steps", str(2 * steps)], 2,
+                             os.path.join(out, "one.log"))
     wait(procs, out)
 
 

@@ -1,8 +1,9 @@
 """Several processes (hosts) through jax.distributed, on this machine (tests/multihost_check.py, in the
 background): `python -m hidio_jax.train --distributed` as two processes of one CPU device each against one process
-of two devices, cut and resumed from the checkpoint the two processes wrote together. Every logged metric and eval
-is the same, bit for bit (the same global program over the same 2-device mesh), and only process 0 writes the run's
-files. Two processes that reach their first collective 40 s apart still compute it together."""
+of two devices that runs straight through, cut and resumed from the checkpoint the two processes wrote together.
+Every logged metric and eval is the same, bit for bit (the same global program over the same 2-device mesh), and
+only process 0 writes the run's files. Two processes that reach their first collective 40 s apart still compute it
+together."""
 
 import pytest
 
