@@ -1,8 +1,10 @@
-"""One compiled rollout per task, shared by every test (MJX compiles in tens of seconds on 2 cores).
+"""One compiled rollout per task (and variant), shared by every test (MJX compiles in tens of seconds on 2 cores):
+in this process by `compiled`'s cache, across the session's processes by its compilation cache (tests/conftest.py),
+since the same task and variant give the same program wherever it is built.
 
 `run(key, actions, scripted)` resets N envs with AutoResetBatchEnv and steps them T times; at each step the
 action is the scripted controller's where `scripted` is set for that env, else actions[t]. It returns the
-per-step arrays the tests inspect.
+per-step arrays the tests inspect. Variants: the task's `fixed_solver_loop`, the wrapper's `reset_every_step`.
 """
 
 from __future__ import annotations
@@ -24,9 +26,9 @@ def steps_for(env) -> int:
 
 
 @functools.cache
-def compiled(name: str):
-    env = envs_mjx.make(name)
-    batch = envs_mjx.AutoResetBatchEnv(env, N_ENVS)
+def compiled(name: str, fixed_solver_loop: bool = False, reset_every_step: bool = False):
+    env = envs_mjx.make(name, fixed_solver_loop=True) if fixed_solver_loop else envs_mjx.make(name)
+    batch = envs_mjx.AutoResetBatchEnv(env, N_ENVS, reset_every_step=reset_every_step)
     policy = POLICIES[name]
 
     def run(key, actions, scripted):
@@ -57,8 +59,8 @@ def compiled(name: str):
     return env, batch, jax.jit(run)
 
 
-def rollout(name: str, key, actions=None, scripted=False):
-    env, _, run = compiled(name)
+def rollout(name: str, key, actions=None, scripted=False, fixed_solver_loop=False, reset_every_step=False):
+    env, _, run = compiled(name, fixed_solver_loop=fixed_solver_loop, reset_every_step=reset_every_step)
     t = steps_for(env)
     if actions is None:
         actions = jnp.zeros((t, N_ENVS, env.action_size), jnp.float32)

@@ -1,4 +1,5 @@
-"""The four MJX tasks through the batch wrapper: shapes, determinism, resets, success, robustness."""
+"""The four MJX tasks through the batch wrapper: shapes, determinism, resets, success, robustness; the solver loop as
+a scan and the reset drawn on every step change neither the physics nor the episodes."""
 
 import jax
 import jax.numpy as jnp
@@ -289,3 +290,35 @@ def test_mjx_finds_the_gate_contacts_c_mujoco_finds():
         # every point C found, MJX found
         assert all(min(np.linalg.norm((q - p) - np.dot(q - p, rn) * rn) for _, p, _ in ours) < 1e-3
                    for _, q, rn in ref), case
+
+
+def test_the_fixed_loop_gives_mjx_own_physics():
+    # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do.
+    # MJX's own loop is test_envs' rollout, compiled once for both modules (tests/rollouts.py).
+    env = envs_mjx.make("goal_task")
+    actions = jax.random.uniform(jax.random.PRNGKey(8), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
+                                 maxval=1.0)
+    fixed = np.asarray(rollout("goal_task", jax.random.PRNGKey(7), actions, fixed_solver_loop=True)[2]["qpos"])
+    own = np.asarray(rollout("goal_task", jax.random.PRNGKey(7), actions)[2]["qpos"])
+    assert np.all(np.isfinite(fixed))
+    assert np.abs(fixed[-1] - fixed[0]).max() > 0.05  # the robots moved
+    # two episodes of 16 envs (201 steps; 1e-5 held over 12 steps of 4 envs when first written, 0.0 over these)
+    np.testing.assert_allclose(fixed, own, rtol=0, atol=1e-5)
+
+
+def test_resetting_every_step_draws_the_same_episodes():
+    # Two episodes of every env: the default (test_envs' rollout, compiled once for both modules) against the
+    # reset drawn on every step. The same ends and the same fresh states; within an episode the two programs
+    # round differently (3.8e-6 over the first 12 steps, 1e-4 by step 77), as any two compiles of the physics may.
+    env = envs_mjx.make("reacher")
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
+                                 maxval=1.0)
+    skip = rollout("reacher", jax.random.PRNGKey(2), actions)[2]
+    every = rollout("reacher", jax.random.PRNGKey(2), actions, reset_every_step=True)[2]
+    done = np.asarray(skip["done"]) > 0
+    assert done.sum() == 2 * N_ENVS  # two resets of each env: the selection is exercised
+    np.testing.assert_array_equal(np.asarray(every["done"]) > 0, done)
+    for k in ("obs", "qpos"):
+        a, b = np.asarray(skip[k]), np.asarray(every[k])
+        np.testing.assert_allclose(a[done], b[done], rtol=0, atol=1e-6)  # the states each reset drew
+        np.testing.assert_allclose(a[:12], b[:12], rtol=0, atol=1e-5)

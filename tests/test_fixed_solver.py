@@ -1,9 +1,9 @@
 """What a GPU would wait on inside a training chunk, and the options that remove it: MJX's solver loop as a scan
-(envs_mjx/fixed_solver.py, `fixed_solver_loop=True`; no data-dependent loop left, the same physics as mjx's own
-while loop) and the autoreset without its conditional (`loop.reset_every_step`; the same episodes)."""
+(envs_mjx/fixed_solver.py, `fixed_solver_loop=True`: no data-dependent loop left) and the autoreset without its
+conditional (`loop.reset_every_step`). That both change nothing else, the same physics and the same episodes, is
+tests/test_envs.py's, beside the rollouts they are compared with."""
 
 import jax
-import numpy as np
 import pytest
 
 import envs_mjx
@@ -39,16 +39,6 @@ def test_no_while_loop_is_left_in_reset_or_step(name):
     assert count_primitives(own, "while") == 2  # one in reset's forward, one in the substep's solve
 
 
-def test_the_fixed_loop_gives_mjx_own_physics():
-    # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do.
-    key = jax.random.PRNGKey(7)
-    fixed = jax.jit(batch_rollout(envs_mjx.make("goal_task", fixed_solver_loop=True)))(key)
-    own = jax.jit(batch_rollout(envs_mjx.make("goal_task")))(key)
-    assert np.all(np.isfinite(fixed))
-    assert np.abs(np.asarray(fixed[-1]) - np.asarray(fixed[0])).max() > 0.05  # the robots moved
-    np.testing.assert_allclose(np.asarray(fixed), np.asarray(own), rtol=0, atol=1e-5)
-
-
 @pytest.mark.parametrize("algo", ["sac", "sac_actrepeat", "hidio"])
 def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(algo):
     # On a GPU, XLA copies the predicate of a data-dependent while loop (every iteration) or of an unbatched
@@ -68,21 +58,3 @@ def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(
     assert waits(fixed=False) == (2, 1)  # mjx's own loop: in the step, and in the reset under the cond
     if algo == "sac":  # and with the reset drawn on every step, nothing is left to wait on
         assert waits(fixed=True, reset_every_step=True) == (0, 0)
-
-
-def test_resetting_every_step_draws_the_same_episodes():
-    env = envs_mjx.make("reacher", episode_length=3)
-    actions = jax.random.uniform(jax.random.PRNGKey(1), (8, 4, env.action_size), minval=-1.0, maxval=1.0)
-
-    def run(benv):
-        def body(s, a):
-            s = benv.step(s, a)
-            return s, (s.obs, s.info["final_obs"], s.done, s.pipeline_state.qpos)
-
-        return jax.jit(lambda k: jax.lax.scan(body, benv.reset(k), actions)[1])(jax.random.PRNGKey(2))
-
-    skip = run(envs_mjx.AutoResetBatchEnv(env, 4))
-    every = run(envs_mjx.AutoResetBatchEnv(env, 4, reset_every_step=True))
-    assert np.asarray(skip[2]).sum() == 8  # two resets of each env: the selection is exercised
-    for a, b in zip(skip, every, strict=True):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-6)

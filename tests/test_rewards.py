@@ -1,5 +1,7 @@
 """Reward terms, success and termination at hand-placed states (no rollout: the task functions alone)."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,8 +10,16 @@ import pytest
 import envs_mjx
 
 
-def _reset(env, seed=0):
-    return jax.jit(env.reset)(jax.random.PRNGKey(seed))
+@functools.cache
+def _resets(name: str):
+    """256 reset states of the task: one compile of its reset per task for every test here (MJX's reset is a
+    forward pass, tens of seconds to compile on 2 cores)."""
+    return jax.jit(jax.vmap(envs_mjx.make(name).reset))(jax.random.split(jax.random.PRNGKey(1), 256))
+
+
+def _reset(name: str):
+    """The first of them, through the host (slicing on the device would compile a program per leaf)."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[0]), _resets(name))
 
 
 def _task(env, state, data, action):
@@ -19,8 +29,7 @@ def _task(env, state, data, action):
 
 @pytest.fixture(scope="module")
 def reacher():
-    env = envs_mjx.make("reacher")
-    return env, _reset(env)
+    return envs_mjx.make("reacher"), _reset("reacher")
 
 
 def test_reacher_radius_and_torque_penalty(reacher):
@@ -38,7 +47,7 @@ def test_reacher_radius_and_torque_penalty(reacher):
 
 def test_pusher_radius_is_3d():
     base = envs_mjx.make("pusher")
-    s = _reset(base)
+    s = _reset("pusher")
     puck = np.asarray(base.puck_pos(s.pipeline_state))
     for offset, inside in (((0.0, 0.0, 0.24), True), ((0.2, 0.0, 0.2), False)):
         env = envs_mjx.make("pusher", goal=tuple(float(x) for x in puck + np.array(offset)))
@@ -49,7 +58,7 @@ def test_pusher_radius_is_3d():
 
 
 def _goal_task_state(env, goal_xy, distractors=((4.0, 4.0),) * 5, init_distance=None):
-    s = _reset(env)
+    s = _reset("goal_task")
     data = s.pipeline_state
     mocap = data.mocap_pos.at[env._goal, :2].set(jnp.asarray(goal_xy, jnp.float32))
     mocap = mocap.at[env._distractors, :2].set(jnp.asarray(distractors, jnp.float32))
@@ -86,7 +95,7 @@ def test_goal_task_failure_distractor_and_action_penalties():
 
 def test_kick_ball_success_inside_gate_only():
     env = envs_mjx.make("kick_ball")
-    s = _reset(env)
+    s = _reset("kick_ball")
     for xy, expect in (((-5.1, 0.5), 1.0), ((-5.1, -0.99), 1.0), ((-4.9, 0.0), 0.0), ((-5.1, 1.2), 0.0)):
         d = s.pipeline_state.replace(qpos=s.pipeline_state.qpos.at[3:5].set(jnp.asarray(xy, jnp.float32)))
         r, done, succ, _ = _task(env, s, d, np.zeros(2))
@@ -96,8 +105,7 @@ def test_kick_ball_success_inside_gate_only():
 
 @pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
 def test_placement_respects_arena_and_separation(name):
-    env = envs_mjx.make(name)
-    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), 256))
+    env, states = envs_mjx.make(name), _resets(name)
     mocap = np.asarray(states.pipeline_state.mocap_pos)[..., :2]
     if name == "goal_task":
         objects = mocap[:, [env._goal, *np.asarray(env._distractors)]]
