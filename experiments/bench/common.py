@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import datetime
-import json
 import os
 import platform
 
 import jax
+
+from hidio_jax.run_log import write_json_atomic
 
 RESULTS = os.path.join(os.path.dirname(os.path.dirname(__file__)), "results")
 
@@ -27,10 +28,7 @@ def write_json(name: str, payload: dict, out_dir: str | None = None) -> str:
     out_dir = out_dir or os.environ.get("OUT") or RESULTS
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, name)
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(payload, f, indent=2, sort_keys=False)
-    os.replace(tmp, path)  # never a half-written result
+    write_json_atomic(path, payload)  # never a half-written result
     return path
 
 
