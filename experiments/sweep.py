@@ -37,7 +37,7 @@ from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
 from hidio_jax.loop import TRACE_COUNTS, for_steps_left, summarize
-from hidio_jax.run_log import RunLog, last_record, versions, write_json_atomic
+from hidio_jax.run_log import RunLog, last_record, versions, write_config, write_json_atomic
 from hidio_jax.train import eval_summary, parse_sets
 
 
@@ -100,8 +100,7 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     for name, cfg in zip(names, cfgs, strict=True):
         d = os.path.join(out_dir, "runs", name)
         os.makedirs(d, exist_ok=True)
-        write_json_atomic(os.path.join(d, "config.json"), {**cfg.to_dict(), "config_hash": cfg.hash(),
-                                                           "device": jax.devices()[0].device_kind})
+        write_config(d, cfg, device=jax.devices()[0].device_kind)
         wall_before.append(float(last_record(d).get("total_wall_s", 0.0)) if resume else 0.0)
         logs.append(RunLog(d, tensorboard=False))
     print(f"{len(cfgs)} runs of {cfgs[0].algo} on {cfgs[0].env} in one program, {loop.total_steps} env steps each, "

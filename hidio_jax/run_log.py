@@ -28,6 +28,20 @@ def write_json_atomic(path: str, payload) -> None:
     os.replace(tmp, path)
 
 
+def is_primary() -> bool:
+    """Whether this process writes the run's files: several hosts (`--distributed`) train one run, every process
+    computes the same records, and process 0 writes them (two writers of one file race)."""
+    import jax
+
+    return jax.process_index() == 0
+
+
+def write_config(run_dir: str, cfg, **extra) -> None:
+    """A run dir's config.json: the ExperimentConfig, its hash and `extra`; process 0's, as RunLog's files."""
+    if is_primary():
+        write_json_atomic(os.path.join(run_dir, "config.json"), {**cfg.to_dict(), "config_hash": cfg.hash(), **extra})
+
+
 def read_records(path: str) -> list[dict]:
     """The records of a metrics.jsonl ([] if there is none)."""
     if not os.path.isfile(path):
@@ -50,14 +64,11 @@ def eval_points(records: list[dict]) -> list[dict]:
 
 
 class RunLog:
-    """metrics.jsonl, TensorBoard and curve.png of a run dir. Several hosts (`--distributed`) train one run, and
-    only process 0 writes them: every process computes the same records."""
+    """metrics.jsonl, TensorBoard and curve.png of a run dir, written by process 0 alone (`is_primary`)."""
 
     def __init__(self, run_dir: str, tensorboard: bool = True):
-        import jax
-
         self.dir = run_dir
-        self.primary = jax.process_index() == 0
+        self.primary = is_primary()
         os.makedirs(run_dir, exist_ok=True)
         self._jsonl = open(os.path.join(run_dir, "metrics.jsonl"), "a") if self.primary else None
         self._tb = None

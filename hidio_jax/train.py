@@ -29,7 +29,7 @@ from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
 from hidio_jax.experiment import build
 from hidio_jax.loop import for_steps_left, summarize
-from hidio_jax.run_log import RunLog, last_record, versions, write_json_atomic
+from hidio_jax.run_log import RunLog, last_record, versions, write_config
 
 
 def parse_sets(items: list[str] | None, flag: str) -> dict[str, str]:
@@ -92,9 +92,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     parallel.meet_processes()  # before the first collective (orbax's, the chunk's): with jax.distributed only
     exp = build(cfg)
     os.makedirs(run_dir, exist_ok=True)
-    if jax.process_index() == 0:  # the run's files are process 0's (run_log.RunLog): two writers race on one file
-        write_json_atomic(os.path.join(run_dir, "config.json"),
-                          {**cfg.to_dict(), "config_hash": cfg.hash(), "versions": versions()})
+    write_config(run_dir, cfg, versions=versions())
     print(describe(cfg), flush=True)
     state = exp.trainer.init(jax.random.PRNGKey(cfg.loop.seed))
     replay_mb = rb.nbytes(state.replay) / 2**20
