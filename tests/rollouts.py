@@ -27,7 +27,7 @@ def steps_for(env) -> int:
 
 @functools.cache
 def compiled(name: str, fixed_solver_loop: bool = False, reset_every_step: bool = False):
-    env = envs_mjx.make(name, fixed_solver_loop=True) if fixed_solver_loop else envs_mjx.make(name)
+    env = envs_mjx.make(name, fixed_solver_loop=fixed_solver_loop)  # the default's shared instance when False
     batch = envs_mjx.AutoResetBatchEnv(env, N_ENVS, reset_every_step=reset_every_step)
     policy = POLICIES[name]
 

@@ -322,3 +322,7 @@ def test_resetting_every_step_draws_the_same_episodes():
         a, b = np.asarray(skip[k]), np.asarray(every[k])
         np.testing.assert_allclose(a[done], b[done], rtol=0, atol=1e-6)  # the states each reset drew
         np.testing.assert_allclose(a[:12], b[:12], rtol=0, atol=1e-5)
+    # final_obs is the ended episode's last observation, not the fresh one, and the observation elsewhere
+    obs, final = np.asarray(every["obs"]), np.asarray(every["final_obs"])
+    np.testing.assert_array_equal(obs[~done], final[~done])
+    assert not np.any(np.all(np.isclose(obs[done], final[done]), axis=-1))
