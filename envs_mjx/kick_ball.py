@@ -27,6 +27,10 @@ class KickBallConfig(DiffDriveConfig):
     ball_min_agent_distance: float = 0.5
     gate_x: float = -5.0
     gate_half_width: float = 1.0
+    # ENVS.md's observation gives the heading as roll/pitch/yaw, the yaw wrapped to [-pi, pi]: it jumps by 2 pi
+    # where the robot faces -x, the way to the gate. True puts (sin yaw, cos yaw, 0) in those three slots (roll and
+    # pitch are always 0 for the planar base), the same 30 dims, continuous in the heading.
+    heading_sin_cos: bool = False
 
     def validate(self) -> None:
         super().validate()
@@ -71,10 +75,14 @@ class KickBall(DiffDriveTask):
         xy, yaw = self.robot_pose(data)
         gate = data.xpos[self._gate_body]
         z3 = jnp.zeros(3)
+        if self.config.heading_sin_cos:
+            heading = jnp.stack([jnp.sin(yaw), jnp.cos(yaw), 0.0])
+        else:
+            heading = jnp.stack([0.0, 0.0, jnp.arctan2(jnp.sin(yaw), jnp.cos(yaw))])
         parts = [
             self.ball_pos(data), data.qvel[3:6],  # ball position, linear velocity
             gate, z3,  # gate position, linear velocity (static)
-            jnp.concatenate([xy, jnp.zeros(1)]), jnp.stack([0.0, 0.0, jnp.arctan2(jnp.sin(yaw), jnp.cos(yaw))]),
+            jnp.concatenate([xy, jnp.zeros(1)]), heading,
             jnp.concatenate([data.qvel[:2], jnp.zeros(1)]), jnp.stack([0.0, 0.0, data.qvel[2]]),
             jnp.sin(info["wheel_angle"]), jnp.cos(info["wheel_angle"]), info["wheel_speed"],
         ]

@@ -103,6 +103,23 @@ def test_kick_ball_success_inside_gate_only():
     assert float(s.obs[6]) == -5.0 and float(s.obs[7]) == 0.0  # the gate's position is observed
 
 
+def test_kick_ball_heading_observation():
+    """The spec's heading slot is the yaw wrapped to [-pi, pi], which jumps where the robot faces the gate (-x);
+    heading_sin_cos puts (sin, cos, 0) in the same three slots and leaves the other 27 as they are."""
+    from envs_mjx.kick_ball import KickBall, KickBallConfig
+
+    plain, sin_cos = envs_mjx.make("kick_ball"), KickBall(KickBallConfig(heading_sin_cos=True))
+    s = _reset("kick_ball")
+    for yaw in (0.3, np.pi - 0.01, -np.pi + 0.01, 2 * np.pi + 0.3):
+        d = s.pipeline_state.replace(qpos=s.pipeline_state.qpos.at[2].set(yaw))
+        a, b = np.asarray(plain._observe(d, s.info)), np.asarray(sin_cos._observe(d, s.info))
+        np.testing.assert_allclose(a[15:18], [0.0, 0.0, np.arctan2(np.sin(yaw), np.cos(yaw))], atol=1e-6)
+        np.testing.assert_allclose(b[15:18], [np.sin(yaw), np.cos(yaw), 0.0], atol=1e-6)
+        np.testing.assert_array_equal(np.delete(a, [15, 16, 17]), np.delete(b, [15, 16, 17]))
+    with pytest.raises(ValueError, match="heading_sin_cos"):
+        envs_mjx.base.replace_config(KickBallConfig(), {"heading_sincos": True})
+
+
 @pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
 def test_placement_respects_arena_and_separation(name):
     env, states = envs_mjx.make(name), _resets(name)
