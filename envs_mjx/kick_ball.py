@@ -11,9 +11,10 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import State
 
-from envs_mjx.diff_drive import DiffDriveConfig, DiffDriveTask, place_objects, polar_sampler
+from envs_mjx.diff_drive import DiffDriveConfig, DiffDriveTask, place_objects, polar_sampler, rotate_to_body
 
 BALL_RADIUS = 0.127  # fixed by the model (assets/kick_ball.xml)
+OBSERVATIONS = ("world", "world_sincos", "egocentric")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,15 +28,21 @@ class KickBallConfig(DiffDriveConfig):
     ball_min_agent_distance: float = 0.5
     gate_x: float = -5.0
     gate_half_width: float = 1.0
-    # ENVS.md's observation gives the heading as roll/pitch/yaw, the yaw wrapped to [-pi, pi]: it jumps by 2 pi
-    # where the robot faces -x, the way to the gate. True puts (sin yaw, cos yaw, 0) in those three slots (roll and
-    # pitch are always 0 for the planar base), the same 30 dims, continuous in the heading.
-    heading_sin_cos: bool = False
+    # The observation's layout, always the same 30 slots. "world": ENVS.md's, the paper's (absolute poses). The
+    # others are departures, for finding out why KickBall falls short (README, KickBall), each a function of the
+    # world-frame state:
+    # - "world_sincos": the heading slots (roll, pitch, yaw) hold (sin yaw, cos yaw, 0). The wrapped yaw jumps by
+    #   2 pi where the robot faces -x, the way to the gate; roll and pitch are always 0 for the planar base.
+    # - "egocentric": that heading, and the ball's and the gate's positions relative to the robot and every
+    #   velocity in the robot's frame, as GoalTask observes its goal; the robot's own position stays in the world.
+    observation: str = "world"
 
     def validate(self) -> None:
         super().validate()
         if self.num_distractors != 3:
             raise ValueError(f"kick_ball's model has 3 distractors, got num_distractors={self.num_distractors}")
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"unknown observation {self.observation!r}; valid: {list(OBSERVATIONS)}")
 
 
 class KickBall(DiffDriveTask):
@@ -73,17 +80,23 @@ class KickBall(DiffDriveTask):
 
     def _observe(self, data, info):
         xy, yaw = self.robot_pose(data)
-        gate = data.xpos[self._gate_body]
-        z3 = jnp.zeros(3)
-        if self.config.heading_sin_cos:
-            heading = jnp.stack([jnp.sin(yaw), jnp.cos(yaw), 0.0])
-        else:
+        ball, ball_vel, gate = self.ball_pos(data), data.qvel[3:6], data.xpos[self._gate_body]
+        robot_vel, z1, z3 = data.qvel[:2], jnp.zeros(1), jnp.zeros(3)
+        mode = self.config.observation
+        if mode == "world":
             heading = jnp.stack([0.0, 0.0, jnp.arctan2(jnp.sin(yaw), jnp.cos(yaw))])
+        else:
+            heading = jnp.stack([jnp.sin(yaw), jnp.cos(yaw), 0.0])
+        if mode == "egocentric":
+            ball = jnp.concatenate([rotate_to_body(ball[:2] - xy, yaw), ball[2:]])
+            ball_vel = jnp.concatenate([rotate_to_body(ball_vel[:2], yaw), ball_vel[2:]])
+            gate = jnp.concatenate([rotate_to_body(gate[:2] - xy, yaw), gate[2:]])
+            robot_vel = rotate_to_body(robot_vel, yaw)
         parts = [
-            self.ball_pos(data), data.qvel[3:6],  # ball position, linear velocity
+            ball, ball_vel,  # ball position, linear velocity
             gate, z3,  # gate position, linear velocity (static)
-            jnp.concatenate([xy, jnp.zeros(1)]), heading,
-            jnp.concatenate([data.qvel[:2], jnp.zeros(1)]), jnp.stack([0.0, 0.0, data.qvel[2]]),
+            jnp.concatenate([xy, z1]), heading,
+            jnp.concatenate([robot_vel, z1]), jnp.stack([0.0, 0.0, data.qvel[2]]),
             jnp.sin(info["wheel_angle"]), jnp.cos(info["wheel_angle"]), info["wheel_speed"],
         ]
         return jnp.concatenate(parts).astype(jnp.float32)

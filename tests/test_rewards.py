@@ -103,21 +103,34 @@ def test_kick_ball_success_inside_gate_only():
     assert float(s.obs[6]) == -5.0 and float(s.obs[7]) == 0.0  # the gate's position is observed
 
 
-def test_kick_ball_heading_observation():
+def test_kick_ball_observation_layouts():
     """The spec's heading slot is the yaw wrapped to [-pi, pi], which jumps where the robot faces the gate (-x);
-    heading_sin_cos puts (sin, cos, 0) in the same three slots and leaves the other 27 as they are."""
+    "world_sincos" puts (sin, cos, 0) in those three slots and leaves the other 27; "egocentric" also gives the
+    ball and the gate relative to the robot and the velocities in its frame (GoalTask's convention)."""
     from envs_mjx.kick_ball import KickBall, KickBallConfig
 
-    plain, sin_cos = envs_mjx.make("kick_ball"), KickBall(KickBallConfig(heading_sin_cos=True))
+    world = envs_mjx.make("kick_ball")
+    sincos, ego = (KickBall(KickBallConfig(observation=o)) for o in ("world_sincos", "egocentric"))
     s = _reset("kick_ball")
-    for yaw in (0.3, np.pi - 0.01, -np.pi + 0.01, 2 * np.pi + 0.3):
-        d = s.pipeline_state.replace(qpos=s.pipeline_state.qpos.at[2].set(yaw))
-        a, b = np.asarray(plain._observe(d, s.info)), np.asarray(sin_cos._observe(d, s.info))
+    ball_xy, ball_v, robot_v = np.array([-1.0, 0.5]), np.array([0.4, -0.2]), np.array([1.0, 0.3])
+    poses = ((0.0, 0.0, 0.3), (1.0, -2.0, np.pi - 0.01), (-1.0, 2.0, -np.pi + 0.01), (0.5, 0.5, 2 * np.pi + 0.3))
+    for x, y, yaw in poses:
+        qpos = s.pipeline_state.qpos.at[:3].set(jnp.asarray([x, y, yaw])).at[3:5].set(jnp.asarray(ball_xy))
+        qvel = s.pipeline_state.qvel.at[:2].set(jnp.asarray(robot_v)).at[3:5].set(jnp.asarray(ball_v))
+        d = s.pipeline_state.replace(qpos=qpos, qvel=qvel)
+        a, b, e = (np.asarray(env._observe(d, s.info)) for env in (world, sincos, ego))
         np.testing.assert_allclose(a[15:18], [0.0, 0.0, np.arctan2(np.sin(yaw), np.cos(yaw))], atol=1e-6)
         np.testing.assert_allclose(b[15:18], [np.sin(yaw), np.cos(yaw), 0.0], atol=1e-6)
         np.testing.assert_array_equal(np.delete(a, [15, 16, 17]), np.delete(b, [15, 16, 17]))
-    with pytest.raises(ValueError, match="heading_sin_cos"):
-        envs_mjx.base.replace_config(KickBallConfig(), {"heading_sincos": True})
+        to_body = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])  # world xy -> robot frame
+        np.testing.assert_allclose(e[0:2], to_body @ (ball_xy - [x, y]), atol=1e-5)
+        np.testing.assert_allclose(e[3:5], to_body @ ball_v, atol=1e-5)
+        np.testing.assert_allclose(e[6:8], to_body @ (a[6:8] - [x, y]), atol=1e-5)
+        np.testing.assert_allclose(e[18:20], to_body @ robot_v, atol=1e-5)
+        same = [2, 5, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29]
+        np.testing.assert_allclose(e[same], b[same], atol=1e-6)
+    with pytest.raises(ValueError, match=r"unknown observation 'ego'.*'world'.*'world_sincos'.*'egocentric'"):
+        envs_mjx.base.replace_config(KickBallConfig(), {"observation": "ego"})
 
 
 @pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
