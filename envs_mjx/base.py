@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import os
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -56,10 +57,17 @@ class TaskConfig:
     # on an H100 Pusher ran at 1.065x at 4096 envs, GoalTask and KickBall not measured yet there
     # (experiments/bench/envs.py --solver-loops).
     fixed_solver_loop: bool = False
+    # What the time limit means. None (ENVS.md): a truncation, bootstrapped from the last observation. A number:
+    # a failure, the episode terminated (no bootstrap) with this reward added on its last step, as SocialRobot's
+    # sparse GoalTask and KickingBallTask end a timed-out episode (reward -1, done). A departure, for finding
+    # out why KickBall falls short (README, KickBall).
+    timeout_reward: float | None = None
 
     def validate(self) -> None:
         if self.episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
+        if self.timeout_reward is not None and not math.isfinite(self.timeout_reward):
+            raise ValueError(f"timeout_reward must be finite or None, got {self.timeout_reward}")
         if self.n_substeps < 1:
             raise ValueError(f"n_substeps must be >= 1, got {self.n_substeps}")
         if not self.timestep > 0:

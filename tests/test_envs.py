@@ -1,10 +1,13 @@
 """The four MJX tasks through the batch wrapper: shapes, determinism, resets, success, robustness; the solver loop as
 a scan and the reset drawn on every step change neither the physics nor the episodes."""
 
+import types
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from brax.envs.base import Env, State
 
 import envs_mjx
 from tests.rollouts import N_ENVS, rollout, steps_for
@@ -104,6 +107,51 @@ def test_truncation_termination_final_obs_and_fresh_episodes(name):
         before = layout[0, i]  # the first episode's layout (it holds until its end)
         assert not np.allclose(first, before), f"slot {i} replayed its first episode"
         np.testing.assert_allclose(first, second, atol=1e-5)  # the new layout then holds
+
+
+class _Counter(Env):
+    """A task with no physics, for the wrapper's own bookkeeping: obs counts the steps, every step pays 0.5, and
+    an action > 0 ends the episode (a termination)."""
+
+    def __init__(self, timeout_reward):
+        self.config = types.SimpleNamespace(episode_length=3, timeout_reward=timeout_reward)
+
+    def reset(self, rng):
+        return State(None, jnp.zeros(1), jnp.float32(0), jnp.float32(0), {"success": jnp.float32(0)}, {})
+
+    def step(self, state, action):
+        ended = (action[0] > 0).astype(jnp.float32)
+        return state.replace(obs=state.obs + 1, reward=jnp.float32(0.5), done=ended, metrics={"success": ended})
+
+    observation_size, action_size, backend, episode_length = 1, 1, "none", 3
+
+
+@pytest.mark.parametrize("timeout_reward", [None, -1.0])
+def test_the_time_limit_truncates_or_with_timeout_reward_fails(timeout_reward):
+    batch = envs_mjx.AutoResetBatchEnv(_Counter(timeout_reward), 2)
+    s = batch.reset(jax.random.PRNGKey(0))
+    for t in range(3):  # env 0 runs into the time limit; env 1 ends itself on the limit's step
+        s = batch.step(s, jnp.array([[0.0], [1.0 if t == 2 else 0.0]]))
+    term, trunc = np.asarray(s.info["termination"]), np.asarray(s.info["truncation"])
+    np.testing.assert_array_equal(s.done, [1, 1])
+    np.testing.assert_array_equal(s.info["final_obs"], [[3], [3]])
+    np.testing.assert_array_equal(s.obs, [[0], [0]])  # both reset
+    np.testing.assert_array_equal(term[1], 1)  # the task's own end is a termination either way, unpenalised
+    if timeout_reward is None:
+        np.testing.assert_array_equal([term[0], trunc[0]], [0, 1])
+        np.testing.assert_allclose(s.reward, [0.5, 0.5])
+    else:
+        np.testing.assert_array_equal([term[0], trunc[0]], [1, 0])
+        np.testing.assert_allclose(s.reward, [0.5 + timeout_reward, 0.5])
+    np.testing.assert_allclose(s.info["final_return"], [1.0 + float(s.reward[0]), 1.5])
+    np.testing.assert_array_equal(trunc[1], 0)
+
+
+def test_timeout_reward_is_a_task_field():
+    assert envs_mjx.make("kick_ball").config.timeout_reward is None  # ENVS.md: the time limit truncates
+    assert envs_mjx.make("kick_ball", timeout_reward=-1.0).config.timeout_reward == -1.0
+    with pytest.raises(ValueError, match="timeout_reward"):
+        envs_mjx.make("goal_task", timeout_reward=float("nan"))
 
 
 @pytest.mark.parametrize("name", list(SIZES))
