@@ -143,7 +143,7 @@ def test_the_time_limit_truncates_or_with_timeout_reward_fails(timeout_reward):
     else:
         np.testing.assert_array_equal([term[0], trunc[0]], [1, 0])
         np.testing.assert_allclose(s.reward, [0.5 + timeout_reward, 0.5])
-    np.testing.assert_allclose(s.info["final_return"], [1.0 + float(s.reward[0]), 1.5])
+    np.testing.assert_allclose(s.info["final_return"], [1.5 + (timeout_reward or 0.0), 1.5])
     np.testing.assert_array_equal(trunc[1], 0)
 
 
