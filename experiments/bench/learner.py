@@ -1,7 +1,7 @@
 """The bare learner: SGD steps/s of one agent update (SAC; HIDIO = scheduler + worker + discriminator) with no env
 in the timed part, the ceiling of the training loop at a high replay ratio.
 
-    python -m experiments.bench.learner [--task pusher] [--algos sac,hidio] [--batches 256,1024,2048,8192]
+    python -m experiments.bench.learner [--task pusher] [--algos sac,hidio,brax] [--batches 256,1024,2048,8192]
                                         [--updates 256] [--num-envs 1024] [--set sac.hidden=256,256 ...]
 
 The replay is synthetic (`synthetic_replay`): random values of the real record shapes with a consistent option
@@ -10,6 +10,8 @@ clock, so no physics is compiled or run and the figure is the learner's alone. T
 `kernels/update` counts the instructions of the scanned body in the optimised
 HLO that launch work (fusions, gemms and other custom calls, gathers, ...; not tuples, bitcasts or parameters): on
 a GPU, where a small update is bound by launches rather than arithmetic, it is the figure to bring down.
+`brax` is the peer: brax 0.14.2's own SAC SGD step (`brax_sgd_scan`) on the same shapes, batch and hidden sizes,
+over presampled synthetic batches, as its trainer scans it.
 Writes experiments/results/learner_{cpu,gpu}.json.
 """
 
@@ -111,16 +113,67 @@ def learner_setup(task: str, algo: str, batch: int, num_envs: int, overrides: di
 
 
 def bench_one(task: str, algo: str, batch: int, updates: int, num_envs: int, overrides: dict) -> dict:
-    exp, state = learner_setup(task, algo, batch, num_envs, overrides)
-    agent = exp.agent
+    if algo == "brax":  # its peer at our SAC's obs, action and hidden sizes (sac.hidden, with --set)
+        cfg = config_lib.experiment_config(task, "sac", overrides)
+        env = envs_mjx.make(task)
+        run, args = brax_sgd_scan(env.observation_size, env.action_size, batch, updates, cfg.sac.hidden)
+    else:
+        exp, state = learner_setup(task, algo, batch, num_envs, overrides)
+        agent = exp.agent
 
-    def run(agent_state, replay, key):
-        return run_updates(agent, agent_state, replay, key, updates, exp.trainer.presample)
+        def run(agent_state, replay, key):
+            return run_updates(agent, agent_state, replay, key, updates, exp.trainer.presample)
 
-    wall, compile_s, compiled = time_scanned(run, (state.agent, state.replay, jax.random.PRNGKey(1)), updates)
+        args = (state.agent, state.replay, jax.random.PRNGKey(1))
+    wall, compile_s, compiled = time_scanned(run, args, updates)
     kernels, conds = body_kernels(compiled.as_text())
     return {"algo": algo, "batch": batch, "updates_per_s": 1 / wall, "us_per_update": 1e6 * wall,
             "kernels_per_update": kernels, "conditionals_per_update": conds, "compile_s": compile_s}
+
+
+def brax_sgd_scan(obs_size: int, action_size: int, batch: int, updates: int, hidden=(256, 256)):
+    """brax 0.14.2's SAC `sgd_step`, built as its train.py builds it (its networks, losses, optimizers and Polyak
+    update; one device, so no pmean), scanned over `updates` presampled batches as its trainer scans them: the
+    peer of our bare learner. Returns (run, args) for `time_scanned`."""
+    import optax
+    from brax.training import gradients
+    from brax.training.acme import running_statistics, specs
+    from brax.training.agents.sac import losses as sac_losses
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.types import Transition
+
+    net = sac_networks.make_sac_networks(obs_size, action_size, hidden_layer_sizes=tuple(hidden))
+    alpha_loss, critic_loss, actor_loss = sac_losses.make_losses(net, reward_scaling=1.0, discounting=0.99,
+                                                                 action_size=action_size)
+    opt_alpha, opt_pi, opt_q = optax.adam(3e-4), optax.adam(1e-4), optax.adam(1e-4)
+    alpha_update = gradients.gradient_update_fn(alpha_loss, opt_alpha, pmap_axis_name=None)
+    critic_update = gradients.gradient_update_fn(critic_loss, opt_q, pmap_axis_name=None)
+    actor_update = gradients.gradient_update_fn(actor_loss, opt_pi, pmap_axis_name=None)
+    k_pi, k_q, k_data = jax.random.split(jax.random.PRNGKey(0), 3)
+    pi, q = net.policy_network.init(k_pi), net.q_network.init(k_q)
+    log_alpha = jnp.asarray(0.0, jnp.float32)
+    norm = running_statistics.init_state(specs.Array((obs_size,), jnp.dtype("float32")))
+    state = (pi, opt_pi.init(pi), q, opt_q.init(q), q, log_alpha, opt_alpha.init(log_alpha))
+    ks = jax.random.split(k_data, 4)
+    u = lambda k, *shape: jax.random.uniform(k, (updates, batch, *shape), minval=-1.0, maxval=1.0)  # noqa: E731
+    data = Transition(observation=u(ks[0], obs_size), action=u(ks[1], action_size), reward=u(ks[2]),
+                      discount=jnp.ones((updates, batch)), next_observation=u(ks[3], obs_size),
+                      extras={"state_extras": {"truncation": jnp.zeros((updates, batch))}, "policy_extras": {}})
+
+    def sgd_step(carry, tr):  # brax/training/agents/sac/train.py's sgd_step, its state as a tuple
+        (pi, pi_opt, q, q_opt, target_q, log_alpha, alpha_opt), key = carry
+        key, k_alpha, k_critic, k_actor = jax.random.split(key, 4)
+        _, new_log_alpha, alpha_opt = alpha_update(log_alpha, pi, norm, tr, k_alpha, optimizer_state=alpha_opt)
+        alpha = jnp.exp(log_alpha)
+        _, q, q_opt = critic_update(q, pi, norm, target_q, alpha, tr, k_critic, optimizer_state=q_opt)
+        _, pi, pi_opt = actor_update(pi, norm, q, alpha, tr, k_actor, optimizer_state=pi_opt)
+        target_q = jax.tree_util.tree_map(lambda x, y: x * (1 - 0.005) + y * 0.005, target_q, q)
+        return ((pi, pi_opt, q, q_opt, target_q, new_log_alpha, alpha_opt), key), ()
+
+    def run(state, data, key):
+        return jax.lax.scan(sgd_step, (state, key), data)[0]
+
+    return run, (state, data, jax.random.PRNGKey(1))
 
 
 def main(argv=None):
