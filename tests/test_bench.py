@@ -148,3 +148,19 @@ def test_wall_check_corners_and_bad_arguments(capsys):
         with pytest.raises(SystemExit):
             wall_check.main(bad)
         assert word in capsys.readouterr().err
+
+
+def test_brax_peer_learner_is_brax_sac_step_with_its_polyak_target():
+    """The learner bench's peer runs brax's own SAC step: after one update the critic has moved and the target is
+    brax's Polyak average of the old target (= the initial critic) and the new critic, at tau 0.005."""
+    from experiments.bench.learner import brax_sgd_scan
+
+    run, (state, data, key) = brax_sgd_scan(obs_size=3, action_size=2, batch=8, updates=1, hidden=(16, 16))
+    (pi, _, q, _, target_q, log_alpha, _), _ = jax.jit(run)(state, data, key)
+    q0 = state[2]
+    moved = jax.tree_util.tree_map(lambda a, b: float(jnp.max(jnp.abs(a - b))), q, q0)
+    assert max(jax.tree_util.tree_leaves(moved)) > 1e-6
+    expect = jax.tree_util.tree_map(lambda t, n: 0.995 * t + 0.005 * n, q0, q)
+    for got, want in zip(jax.tree_util.tree_leaves(target_q), jax.tree_util.tree_leaves(expect), strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+    assert float(log_alpha) != 0.0 and np.isfinite(float(log_alpha))
