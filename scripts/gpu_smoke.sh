@@ -3,6 +3,7 @@
 # 1. versions, devices and orbax's multihost barrier; 2. a Reacher SAC run and its resume (the resume must compile
 # nothing the run did not: its compile lines are counted); 3. the GoalTask loop at 128 x 25 against 32 x 100 with
 # brax's SAC and the raw env (issue #7); 4. the Pusher loop at 2048 envs, replay ratios 1 and 64, against brax's.
+# Between 2 and 3: the bare learner, ours against brax's SGD step (experiments/bench/learner.py --algos sac,brax).
 # Results and logs land in $OUT. BUDGET_S: seconds the whole command may take (default 580).
 set -o pipefail
 : "${OUT:?set OUT}" "${BUDGET_S:=580}" "${PY:=python3}"
@@ -20,6 +21,10 @@ echo "resume: rc $? in $((SECONDS - S))s, $(grep -c -i 'compiling' "$OUT/smoke_r
 tail -n 1 runs/smoke/metrics.jsonl | cut -c1-200
 cp runs/smoke/config.json "$OUT/smoke_config.json"
 left() { echo $((BUDGET_S - SECONDS - 10)); }
+# the bare learners side by side (issue #3): our SAC update against brax's own SGD step, same shapes and batch
+t=$(left); [ "$t" -gt 90 ] && t=90
+[ "$t" -gt 40 ] && OUT="$OUT/learner" timeout "$t" $PY -m experiments.bench.learner --task pusher --algos sac,brax \
+  --batches 2048 --set sac.hidden=256,256 2>&1 | quiet | tail -n 4
 t=$(left); [ "$t" -gt 210 ] && t=210
 [ "$t" -gt 60 ] && timeout "$t" $PY -m experiments.bench.loop --task goal_task --algos sac,hidio --num-envs 128,32 --batch 1024 \
   --ratios 32 --no-split --raw --brax --seconds 3 2>&1 | quiet | tail -n 14
