@@ -1,10 +1,10 @@
-"""Each task's floor and ceiling: the success rate of uniformly random actions, of zero actions, and of the scripted
-controller (envs_mjx/scripted.py, which reads the physics state), over fresh episodes, scored as the evaluation
-scores a policy (hidio_jax/evaluate.py: each slot's first episode, the task's success on the step it ended).
-Where a learned policy sits between them says more than its rate alone; a high random rate would mean a task
-is easier than it looks.
-
-    python -m experiments.task_floors [--tasks goal_task,kick_ball] [--episodes 512]
+"""Each task's floor and ceiling: the success rate of uniformly random actions, of zero actions, of every action at
+-1 ('reverse': the diff-drive robot driving straight back, towards KickBall's gate, which it starts facing away
+from), and of the scripted controller (envs_mjx/scripted.py, which reads the physics state), over fresh episodes,
+scored as the evaluation scores a policy (hidio_jax/evaluate.py: each slot's first episode, the task's success on
+the step it ended). Where a learned policy sits between them says more than its rate alone; a high random rate
+would mean a task is easier than it looks.
+    python -m experiments.task_floors [--tasks goal_task,kick_ball] [--policies random,reverse] [--episodes 512]
         [--env-set max_wheel_speed=15 --out task_floors_slow.json]
 
 Writes experiments/results/task_floors.json (or --out there) and prints a table. --env-set changes a field of
@@ -27,7 +27,7 @@ from hidio_jax import config as config_lib
 from hidio_jax.evaluate import binomial_ci, first_episodes
 from hidio_jax.train import parse_sets
 
-POLICY_NAMES = ("random", "zero", "scripted")
+POLICY_NAMES = ("random", "zero", "scripted", "reverse")  # a policy's index seeds its key: new ones go last
 
 
 def score(name: str, policy: str, episodes: int, key: jax.Array, env_overrides: dict | None = None) -> dict:
@@ -42,8 +42,8 @@ def score(name: str, policy: str, episodes: int, key: jax.Array, env_overrides: 
     def act(s, carry, k):
         if policy == "random":
             return jax.random.uniform(k, (episodes, env.action_size), minval=-1.0, maxval=1.0), carry
-        if policy == "zero":
-            return jnp.zeros((episodes, env.action_size), jnp.float32), carry
+        if policy in ("zero", "reverse"):
+            return jnp.full((episodes, env.action_size), 0.0 if policy == "zero" else -1.0, jnp.float32), carry
         return jax.vmap(lambda st: scripted(env, st))(s), carry
 
     def run(key):
@@ -61,6 +61,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", default=",".join(envs_mjx.NAMES))
     p.add_argument("--episodes", type=int, default=512)
+    p.add_argument("--policies", default=",".join(POLICY_NAMES), help=f"some of {','.join(POLICY_NAMES)}")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE", help="a task config field")
     p.add_argument("--out", default="task_floors.json", help="file name under experiments/results")
@@ -70,6 +71,10 @@ def main(argv=None):
     if os.path.basename(args.out) != args.out or not args.out.endswith(".json"):
         p.error(f"--out must be a .json file name (it goes under experiments/results), got {args.out!r}")
     tasks = [envs_mjx.canonical_name(t) for t in args.tasks.split(",")]
+    policies = args.policies.split(",")
+    bad = [x for x in policies if x not in POLICY_NAMES]
+    if bad:
+        p.error(f"unknown policy {bad[0]!r} in --policies; valid: {list(POLICY_NAMES)}")
     try:
         raw = parse_sets(args.env_set, "--env-set")
         overrides = {t: config_lib.typed_env_overrides(t, raw) for t in tasks}
@@ -79,7 +84,8 @@ def main(argv=None):
     out = {**stamp(), "command": command, "env_overrides": raw, "results": {}}
     for task in tasks:
         out["results"][task] = {}
-        for i, policy in enumerate(POLICY_NAMES):
+        for policy in policies:  # a policy's key is its own, whichever others run beside it
+            i = POLICY_NAMES.index(policy)
             r = score(task, policy, args.episodes, jax.random.PRNGKey(1000 * args.seed + i), overrides[task])
             out["results"][task][policy] = r
             print(f"{task:10s} {policy:9s} success {r['success_rate']:.3f}", flush=True)

@@ -15,7 +15,8 @@ def test_a_robot_that_stands_still_never_reaches_the_goal():
 
 
 def test_unknown_policy_is_refused():
-    with pytest.raises(ValueError, match=r"unknown policy 'greedy'; valid: \['random', 'zero', 'scripted'\]"):
+    valid = r"\['random', 'zero', 'scripted', 'reverse'\]"
+    with pytest.raises(ValueError, match=r"unknown policy 'greedy'; valid: " + valid):
         task_floors.score("goal_task", "greedy", 4, jax.random.PRNGKey(0))
 
 
@@ -25,6 +26,7 @@ def test_bad_env_overrides_and_out_names_are_refused(capsys):
     for argv, says in (([*kick, "wheel_speed=15"], ["'wheel_speed'", "'max_wheel_speed'"]),
                        ([*kick, "max_wheel_speed"], ["expects KEY=VALUE"]),
                        (["--out", "../floors.json"], ["'../floors.json'"]),
+                       (["--policies", "random,greedy"], ["'greedy'", "'reverse'", "'scripted'"]),
                        (["--out", "floors.txt"], ["'floors.txt'"])):
         with pytest.raises(SystemExit) as e:
             task_floors.main(argv)
