@@ -4,6 +4,7 @@ from), and of the scripted controller (envs_mjx/scripted.py, which reads the phy
 scored as the evaluation scores a policy (hidio_jax/evaluate.py: each slot's first episode, the task's success on
 the step it ended). Where a learned policy sits between them says more than its rate alone; a high random rate
 would mean a task is easier than it looks.
+
     python -m experiments.task_floors [--tasks goal_task,kick_ball] [--policies random,reverse] [--episodes 512]
         [--env-set max_wheel_speed=15 --out task_floors_slow.json]
 
