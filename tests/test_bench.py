@@ -156,7 +156,8 @@ def test_brax_peer_learner_is_brax_sac_step_with_its_polyak_target():
     from experiments.bench.learner import brax_sgd_scan
 
     run, (state, data, key) = brax_sgd_scan(obs_size=3, action_size=2, batch=8, updates=1, hidden=(16, 16))
-    (pi, _, q, _, target_q, log_alpha, _), _ = jax.jit(run)(state, data, key)
+    ((pi, _, q, _, target_q, log_alpha, _), _), metrics = jax.jit(run)(state, data, key)
+    assert sorted(metrics) == ["actor_loss", "alpha", "alpha_loss", "critic_loss"] and metrics["alpha"].shape == (1,)
     q0 = state[2]
     moved = jax.tree_util.tree_map(lambda a, b: float(jnp.max(jnp.abs(a - b))), q, q0)
     assert max(jax.tree_util.tree_leaves(moved)) > 1e-6

@@ -11,7 +11,8 @@ clock, so no physics is compiled or run and the figure is the learner's alone. T
 HLO that launch work (fusions, gemms and other custom calls, gathers, ...; not tuples, bitcasts or parameters): on
 a GPU, where a small update is bound by launches rather than arithmetic, it is the figure to bring down.
 `brax` is the peer: brax 0.14.2's own SAC SGD step (`brax_sgd_scan`) on the same shapes, batch and hidden sizes,
-over presampled synthetic batches, as its trainer scans it.
+over synthetic batches handed to it, as its trainer scans them (ours draws its batches from the replay inside
+the timed call, so the comparison leaves brax's sampling out and keeps ours in).
 Writes experiments/results/learner_{cpu,gpu}.json.
 """
 
@@ -163,15 +164,17 @@ def brax_sgd_scan(obs_size: int, action_size: int, batch: int, updates: int, hid
     def sgd_step(carry, tr):  # brax/training/agents/sac/train.py's sgd_step, its state as a tuple
         (pi, pi_opt, q, q_opt, target_q, log_alpha, alpha_opt), key = carry
         key, k_alpha, k_critic, k_actor = jax.random.split(key, 4)
-        _, new_log_alpha, alpha_opt = alpha_update(log_alpha, pi, norm, tr, k_alpha, optimizer_state=alpha_opt)
+        al_loss, new_log_alpha, alpha_opt = alpha_update(log_alpha, pi, norm, tr, k_alpha,
+                                                         optimizer_state=alpha_opt)
         alpha = jnp.exp(log_alpha)
-        _, q, q_opt = critic_update(q, pi, norm, target_q, alpha, tr, k_critic, optimizer_state=q_opt)
-        _, pi, pi_opt = actor_update(pi, norm, q, alpha, tr, k_actor, optimizer_state=pi_opt)
+        c_loss, q, q_opt = critic_update(q, pi, norm, target_q, alpha, tr, k_critic, optimizer_state=q_opt)
+        a_loss, pi, pi_opt = actor_update(pi, norm, q, alpha, tr, k_actor, optimizer_state=pi_opt)
         target_q = jax.tree_util.tree_map(lambda x, y: x * (1 - 0.005) + y * 0.005, target_q, q)
-        return ((pi, pi_opt, q, q_opt, target_q, new_log_alpha, alpha_opt), key), ()
+        metrics = {"critic_loss": c_loss, "actor_loss": a_loss, "alpha_loss": al_loss, "alpha": jnp.exp(new_log_alpha)}
+        return ((pi, pi_opt, q, q_opt, target_q, new_log_alpha, alpha_opt), key), metrics
 
-    def run(state, data, key):
-        return jax.lax.scan(sgd_step, (state, key), data)[0]
+    def run(state, data, key):  # (final state and key, metrics [updates]), as our learner's run returns both
+        return jax.lax.scan(sgd_step, (state, key), data)
 
     return run, (state, data, jax.random.PRNGKey(1))
 
