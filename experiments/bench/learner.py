@@ -135,7 +135,8 @@ def bench_one(task: str, algo: str, batch: int, updates: int, num_envs: int, ove
 def brax_sgd_scan(obs_size: int, action_size: int, batch: int, updates: int, hidden=(256, 256)):
     """brax 0.14.2's SAC `sgd_step`, built as its train.py builds it (its networks, losses, optimizers and Polyak
     update; one device, so no pmean), scanned over `updates` presampled batches as its trainer scans them: the
-    peer of our bare learner. Returns (run, args) for `time_scanned`."""
+    peer of our bare learner. Returns (run, args) for `time_scanned`. Its lr, gamma and tau are sac_vs_brax's
+    (1e-4, 0.99, 0.005), not the task config's: they change no shape and no work per step."""
     import optax
     from brax.training import gradients
     from brax.training.acme import running_statistics, specs
