@@ -186,7 +186,7 @@ class MjxEnv(Env):
     def _step(self, state: State, action: jax.Array) -> State:
         action, bad_action = sanitize_action(action)
         old = state.pipeline_state
-        data = self._physics(old, self._ctrl(action))
+        data = self._physics(old, self._state_ctrl(state, action))
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         # A blown-up state is replaced by the one before it, and the episode terminates: nothing non-finite
         # leaves this function, so nothing non-finite reaches a replay buffer.
@@ -219,6 +219,10 @@ class MjxEnv(Env):
 
     def _ctrl(self, action: jax.Array) -> jax.Array:
         return action
+
+    def _state_ctrl(self, state: State, action: jax.Array) -> jax.Array:
+        """The control for this step; a task whose actuators carry state between steps reads it from `state`."""
+        return self._ctrl(action)
 
     # --- the task --------------------------------------------------------------------------------------------
     def _reset_task(self, rng: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, dict]:

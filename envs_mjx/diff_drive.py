@@ -10,6 +10,7 @@ tests/test_diff_drive.py and experiments/bench/physics_agreement.py.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -30,6 +31,12 @@ class DiffDriveConfig(TaskConfig):
     iterations: int = 4
     ls_iterations: int = 4
     max_wheel_speed: float = 30.0  # rad/s at |action| = 1, the original velocity controller's limit
+    # 0 (ENVS.md, the paper's appendix): an action is the wheels' speed, reached within the step. A time constant
+    # tau > 0 (seconds): a departure, for finding out why KickBall falls short (README, KickBall). The reference's
+    # Pioneer is torque-driven (SocialRobot's `use_pid: false`): it speeds up over several steps and drifts. Here
+    # the wheels' speed then follows the action through a first-order lag, as a wheel under a torque against
+    # viscous friction does: w <- w + (1 - exp(-dt / tau)) (action * max_wheel_speed - w).
+    drive_time_constant: float = 0.0
     wheel_radius: float = 0.11
     track: float = 0.34
     arena_half: float = 5.0  # objects are placed within |x|, |y| <= arena_half
@@ -38,6 +45,12 @@ class DiffDriveConfig(TaskConfig):
     distractor_penalty: float = 0.5
     action_cost: float = 0.01
     placement_candidates: int = 64  # rejection sampling draws this many candidates per object, keeps the first valid
+
+    def validate(self) -> None:
+        super().validate()
+        if not (math.isfinite(self.drive_time_constant) and self.drive_time_constant >= 0):
+            raise ValueError(f"drive_time_constant must be a finite number of seconds >= 0 (0: speed control), "
+                             f"got {self.drive_time_constant}")
 
 
 def wheel_twist(action: jax.Array, c: DiffDriveConfig) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -103,6 +116,18 @@ class DiffDriveTask(MjxEnv):
         _, v, omega = wheel_twist(action, self.config)
         return jnp.stack([v, jnp.zeros_like(v), omega])  # actuators: drive, grip, turn
 
+    def wheel_command(self, info: dict, action) -> jax.Array:
+        """The wheels' speed this step, in action units: the action itself, or it through the drive's lag."""
+        tau = self.config.drive_time_constant
+        if tau == 0:
+            return action
+        gain = 1.0 - math.exp(-self.dt / tau)
+        now = info["wheel_speed"] / self.config.max_wheel_speed
+        return now + gain * (action - now)
+
+    def _state_ctrl(self, state, action):
+        return self._ctrl(self.wheel_command(state.info, action))
+
     @staticmethod
     def robot_pose(data) -> tuple[jax.Array, jax.Array]:
         return data.qpos[:2], data.qpos[2]
@@ -120,6 +145,6 @@ class DiffDriveTask(MjxEnv):
         }
 
     def advance_wheels(self, info: dict, action) -> dict:
-        w, _, _ = wheel_twist(action, self.config)
+        w, _, _ = wheel_twist(self.wheel_command(info, action), self.config)
         angle = jnp.mod(info["wheel_angle"] + w * self.dt, 2 * jnp.pi)
         return {**info, "wheel_angle": angle, "wheel_speed": w}

@@ -374,3 +374,25 @@ def test_resetting_every_step_draws_the_same_episodes():
     obs, final = np.asarray(every["obs"]), np.asarray(every["final_obs"])
     np.testing.assert_array_equal(obs[~done], final[~done])
     assert not np.any(np.all(np.isclose(obs[done], final[done]), axis=-1))
+
+
+def test_drive_time_constant_lags_the_wheels_as_a_first_order_system():
+    """0 (ENVS.md): the wheels take the commanded speed at once. tau > 0 (the torque-driven reference's stand-in):
+    after n steps of one action from rest the speed is (1 - exp(-n dt / tau)) of it, and the servos get that."""
+    action = jnp.array([1.0, 0.5])
+    env = envs_mjx.make("goal_task")
+    info = env.advance_wheels({"wheel_angle": jnp.zeros(2), "wheel_speed": jnp.zeros(2)}, action)
+    np.testing.assert_allclose(info["wheel_speed"], 30.0 * action)
+    lagged = envs_mjx.make("goal_task", drive_time_constant=0.5)
+    info = {"wheel_angle": jnp.zeros(2), "wheel_speed": jnp.zeros(2)}
+    for n in range(1, 6):
+        state = types.SimpleNamespace(info=info)
+        ctrl = lagged._state_ctrl(state, action)
+        info = lagged.advance_wheels(info, action)
+        frac = 1.0 - np.exp(-n * 0.1 / 0.5)
+        np.testing.assert_allclose(info["wheel_speed"], 30.0 * frac * np.asarray(action), rtol=1e-5)
+        # this step's servo targets are those of the speed the wheels reach in it
+        np.testing.assert_allclose(ctrl, lagged._ctrl(info["wheel_speed"] / 30.0), rtol=1e-5, atol=1e-7)
+    for bad in (-0.1, float("inf")):
+        with pytest.raises(ValueError, match="drive_time_constant"):
+            envs_mjx.make("kick_ball", drive_time_constant=bad)
