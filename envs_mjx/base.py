@@ -59,8 +59,9 @@ class TaskConfig:
     fixed_solver_loop: bool = False
     # What the time limit means. None (ENVS.md): a truncation, bootstrapped from the last observation. A number:
     # a failure, the episode terminated (no bootstrap) with this reward added on its last step, as SocialRobot's
-    # sparse GoalTask and KickingBallTask end a timed-out episode (reward -1, done). A departure, for finding
-    # out why KickBall falls short (README, KickBall).
+    # sparse GoalTask and KickingBallTask would end one at their own time limit (reward -1, done), which the
+    # reference's configs set a million steps out, leaving the end to a truncating wrapper (README, KickBall).
+    # A departure, for finding out why KickBall falls short.
     timeout_reward: float | None = None
 
     def validate(self) -> None:
