@@ -396,3 +396,16 @@ def test_drive_time_constant_lags_the_wheels_as_a_first_order_system():
     for bad in (-0.1, float("inf")):
         with pytest.raises(ValueError, match="drive_time_constant"):
             envs_mjx.make("kick_ball", drive_time_constant=bad)
+
+
+def test_drive_time_constant_reaches_the_physics():
+    """The lag acts through the env's step, not only in its bookkeeping: one full-forward step from rest moves
+    the robot at the lagged speed (gain x the commanded one), where speed control reaches the commanded one."""
+    action = jnp.ones(2)
+    for tau in (0.0, 0.5):
+        env = envs_mjx.make("goal_task", drive_time_constant=tau)
+        s = env.step(env.reset(jax.random.PRNGKey(0)), action)
+        c = env.config
+        gain = 1.0 if tau == 0 else 1.0 - np.exp(-env.dt / tau)
+        speed = float(np.linalg.norm(np.asarray(s.pipeline_state.qvel[:2])))
+        np.testing.assert_allclose(speed, gain * c.wheel_radius * c.max_wheel_speed, rtol=0.05)
