@@ -66,12 +66,14 @@ eval: $(STAMP)
 	$(BIN)/python -m hidio_jax.eval_checkpoint --ckpt $(CKPT) --episodes $(EPISODES) --seed $(or $(SEED),0)
 
 # make sweep ENV=pusher FEATURES=state,action,state_diff,state_action,state_concat,action_concat K=1,3,5 SEEDS=3 \
-#            STEPS=300000 [SHORTSIGHTED=hard,soft] [OUT=runs/sweep_x] [DEVICES=n: the runs spread over n devices]
+#            STEPS=300000 [SHORTSIGHTED=hard,soft] [PRETRAIN=0,1/16,1/8,1/4: fractions of STEPS, the paper's
+#            pre-training baseline] [OUT=runs/sweep_x] [DEVICES=n: the runs spread over n devices]
 #            [ARGS="--set loop.num_envs=16 ..."]
 sweep: $(STAMP)
 	@test -n "$(STEPS)" || { echo "make sweep: set STEPS=<env steps per run>" >&2; exit 2; }
 	$(BIN)/python -m experiments.sweep --env $(or $(ENV),pusher) --steps $(STEPS) $(if $(FEATURES),--features $(FEATURES)) \
 	  $(if $(K),--k $(K)) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(SHORTSIGHTED),--shortsighted $(SHORTSIGHTED)) \
+	  $(if $(PRETRAIN),--pretrain $(PRETRAIN)) \
 	  $(if $(SEED),--seed-base $(SEED)) $(if $(OUT),--out $(OUT)) $(if $(DEVICES),--devices $(DEVICES)) $(ARGS)
 
 # make reproduce ENV=pusher [SEEDS=3] [TIME_LIMIT=540] [ARGS="--methods hidio_state_action,sac"]: the paper's runs

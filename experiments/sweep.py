@@ -1,26 +1,33 @@
-"""The paper's ablations as one compiled program: discriminator features x option length K x hard/soft x seeds.
+"""The paper's ablations as one compiled program: discriminator features x option length K x hard/soft x
+pre-training x seeds.
 
     make sweep ENV=pusher FEATURES=state,action,state_diff,state_action,state_concat,action_concat K=1,3,5 SEEDS=3 \
                STEPS=300000 [SHORTSIGHTED=hard,soft] [OUT=runs/sweep_x] [ARGS="--set loop.num_envs=16 ..."]
     python -m experiments.sweep --env pusher --features state,action --k 1,3 --seeds 2 --steps 1e5
+    python -m experiments.sweep --env kick_ball --features state_action --k 3 --pretrain 0,1/16,1/8,1/4 --steps 5e6
 
 Which axes share a program: all of them. Seeds are keys; K, the feature and hard/soft are values in each run's
 state (hidio_jax/agents/hidio.py `OptionHypers`): the shapes hold the largest K (option slots past a run's K stay
 zero) and the longest feature (shorter ones zero padded), so every combination runs in one jit(scan(vmap(...)))
-compiled once (hidio_jax/batched.py). What must be shared is everything that fixes a shape or a constant of the
-program: envs, replay, batch, networks, learning rates, gamma. Memory grows with the number of runs (each has its
-own replay), so the sweep caps loop.replay_size at the steps it will collect.
+compiled once (hidio_jax/batched.py). `--pretrain` takes fractions rho of --steps for the paper's pre-training
+baseline (section 4.3, `hidio.pretrain_steps`: the worker learns alone on uniform options for rho of the
+budget, then stays fixed while the scheduler learns; 0 is HIDIO's joint training), also a value in the state.
+What must be shared is everything that fixes a shape or a constant of the program: envs, replay, batch,
+networks, learning rates, gamma. Memory grows with the number of runs (each has its own replay), so the sweep
+caps loop.replay_size at the steps it will collect.
 
-Writes under --out: runs/<name>/metrics.jsonl and config.json for every run (`name` = feature_K<k>_<hard|soft>_s<seed>),
-summary.json and summary.md (final and area-under-curve eval success and return, and the final discriminator loss,
-per combination: mean and std over seeds) and sweep.png (eval success and return against env steps, one panel
-per K, one curve per feature, like the paper's feature and K figures).
+Writes under --out: runs/<name>/metrics.jsonl and config.json for every run
+(`name` = feature_K<k>_<hard|soft>[_pre<steps>]_s<seed>), summary.json and summary.md (final and area-under-curve
+eval success and return, and the final discriminator loss, per combination: mean and std over seeds) and
+sweep.png (eval success and return against env steps, one panel per K, one curve per feature and pre-training,
+like the paper's feature, K and pre-training figures).
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import fractions as fractions_module
 import itertools
 import json
 import os
@@ -41,15 +48,31 @@ from hidio_jax.run_log import RunLog, last_record, versions, write_config, write
 from hidio_jax.train import eval_summary, parse_sets
 
 
-def run_name(feature: str, k: int, shortsighted: str, seed: int) -> str:
-    return f"{feature}_K{k}_{shortsighted}_s{seed}"
+def run_name(feature: str, k: int, shortsighted: str, seed: int, pretrain_steps: int = 0) -> str:
+    pre = f"_pre{pretrain_steps}" if pretrain_steps else ""
+    return f"{feature}_K{k}_{shortsighted}{pre}_s{seed}"
+
+
+def cfg_run_name(cfg: config_lib.ExperimentConfig) -> str:
+    h = cfg.hidio
+    return run_name(h.feature, h.option_length, h.shortsighted, cfg.loop.seed, h.pretrain_steps)
+
+
+def pretrain_steps(fractions, steps: int) -> list[int]:
+    """Pre-training steps for fractions rho of a run's steps; a rho outside [0, 1) raises ValueError naming it."""
+    for rho in fractions:
+        if not 0.0 <= rho < 1.0:
+            raise ValueError(f"a pre-training fraction must be in [0, 1) (0: joint training), got {rho}")
+    return [int(round(rho * steps)) for rho in fractions]
 
 
 def grid(env: str, features, ks, shortsighted, seeds, steps: int, overrides: dict | None = None,
-         env_overrides: dict | None = None) -> list[config_lib.ExperimentConfig]:
-    """One HIDIO config per combination; bad features, K or hard/soft values raise ValueError naming them."""
-    if not features or not ks or not shortsighted or not seeds:
-        raise ValueError("a sweep needs at least one feature, one K, one shortsighted mode and one seed")
+         env_overrides: dict | None = None, pretrain=(0.0,)) -> list[config_lib.ExperimentConfig]:
+    """One HIDIO config per combination; bad features, K, hard/soft or pre-training values raise ValueError naming
+    them. `pretrain`: fractions rho of `steps` (hidio.pretrain_steps = rho * steps)."""
+    if not features or not ks or not shortsighted or not seeds or not pretrain:
+        raise ValueError("a sweep needs at least one feature, one K, one shortsighted mode, one pre-training "
+                         "fraction and one seed")
     for f in features:
         feats.check(f)
     for k in ks:
@@ -62,10 +85,10 @@ def grid(env: str, features, ks, shortsighted, seeds, steps: int, overrides: dic
     if "loop.replay_size" not in overrides and probe.loop.replay_size > steps:
         overrides["loop.replay_size"] = max(steps, probe.loop.rollout_length * probe.loop.num_envs)
     cfgs = []
-    for f, k, s, seed in itertools.product(features, ks, shortsighted, seeds):
+    for f, k, s, pre, seed in itertools.product(features, ks, shortsighted, pretrain_steps(pretrain, steps), seeds):
         cfgs.append(config_lib.experiment_config(env, "hidio", {
             **overrides, "hidio.feature": f, "hidio.option_length": int(k), "hidio.shortsighted": s,
-            "loop.seed": int(seed)}, env_overrides))
+            "hidio.pretrain_steps": pre, "loop.seed": int(seed)}, env_overrides))
     if max(ks) > probe.loop.rollout_length:
         raise ValueError(f"the largest K ({max(ks)}) exceeds loop.rollout_length ({probe.loop.rollout_length}): "
                          "runs of different K would start training at different iterations")
@@ -181,7 +204,7 @@ def eval_curve(run_dir: str) -> list[dict]:
 
 def run_sweep(cfgs: list[config_lib.ExperimentConfig], out_dir: str, progress: bool = True, devices: int = 1) -> dict:
     """Train every config in one program; write per-run metrics, the summary and the plot. Returns the summary."""
-    names = [run_name(c.hidio.feature, c.hidio.option_length, c.hidio.shortsighted, c.loop.seed) for c in cfgs]
+    names = [cfg_run_name(c) for c in cfgs]
     t = train_batched(cfgs, names, out_dir, progress, devices=devices)
     summary = summarize_sweep(cfgs, names, t["curves"])
     summary.update({
@@ -212,9 +235,9 @@ def summarize_sweep(cfgs, names, curves) -> dict:
     groups: dict[tuple, list] = {}
     for cfg, name in zip(cfgs, names, strict=True):
         h = cfg.hidio
-        groups.setdefault((h.feature, h.option_length, h.shortsighted), []).append(name)
+        groups.setdefault((h.feature, h.option_length, h.shortsighted, h.pretrain_steps), []).append(name)
     rows = []
-    for (feature, k, ss), members in groups.items():
+    for (feature, k, ss, pre), members in groups.items():
         per_seed = [curves[n] for n in members if curves[n]]
         if not per_seed:
             continue
@@ -224,7 +247,8 @@ def summarize_sweep(cfgs, names, curves) -> dict:
             return {"mean": float(v.mean()), "std": float(v.std())}
 
         rows.append({
-            "feature": feature, "K": k, "shortsighted": ss, "seeds": len(per_seed), "runs": members,
+            "feature": feature, "K": k, "shortsighted": ss, "pretrain_steps": pre, "seeds": len(per_seed),
+            "runs": members,
             "final_success": stat([c[-1]["success_rate"] for c in per_seed]),
             "auc_success": stat([_auc(c, "success_rate") for c in per_seed]),
             "final_return": stat([c[-1]["return_mean"] for c in per_seed]),
@@ -243,10 +267,12 @@ def summary_table(summary: dict) -> str:
     def ms(d, fmt=".3f"):
         return f"{d['mean']:{fmt}} ± {d['std']:{fmt}}"
 
-    lines = ["| feature | K | worker | seeds | final success | AUC success | final return | AUC return | "
-             "final disc loss |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| feature | K | worker | pre-train steps | seeds | final success | AUC success | final return | "
+             "AUC return | final disc loss |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in summary["combinations"]:
-        lines.append(f"| {r['feature']} | {r['K']} | {r['shortsighted']} | {r['seeds']} | {ms(r['final_success'])} | "
+        pre = r.get("pretrain_steps") or "-"
+        lines.append(f"| {r['feature']} | {r['K']} | {r['shortsighted']} | {pre} | {r['seeds']} | "
+                     f"{ms(r['final_success'])} | "
                      f"{ms(r['auc_success'])} | {ms(r['final_return'], '.2f')} | {ms(r['auc_return'], '.2f')} | "
                      f"{ms(r['final_disc_loss'])} |")
     return "\n".join(lines) + "\n"
@@ -261,8 +287,11 @@ def plot(summary: dict, path: str) -> None:
     rows = summary["combinations"]
     panels = sorted({(r["K"], r["shortsighted"]) for r in rows})
     fig, axes = plt.subplots(2, len(panels), figsize=(4.2 * len(panels), 6.4), squeeze=False, sharex=True)
-    features = list(dict.fromkeys(r["feature"] for r in rows))
-    colours = {f: plt.cm.tab10(i % 10) for i, f in enumerate(features)}
+    def label(r):
+        return r["feature"] + (f", pre-train {r['pretrain_steps']}" if r.get("pretrain_steps") else "")
+
+    labels = list(dict.fromkeys(label(r) for r in rows))
+    colours = {f: plt.cm.tab10(i % 10) for i, f in enumerate(labels)}
     for col, (k, ss) in enumerate(panels):
         for r in rows:
             if (r["K"], r["shortsighted"]) != (k, ss):
@@ -271,8 +300,8 @@ def plot(summary: dict, path: str) -> None:
             for row, key in enumerate(("success", "return")):
                 y, sd = np.asarray(r[f"curve_{key}"]), np.asarray(r[f"curve_{key}_std"])
                 ax = axes[row, col]
-                ax.plot(x, y, color=colours[r["feature"]], label=r["feature"])
-                ax.fill_between(x, y - sd, y + sd, color=colours[r["feature"]], alpha=0.15)
+                ax.plot(x, y, color=colours[label(r)], label=label(r))
+                ax.fill_between(x, y - sd, y + sd, color=colours[label(r)], alpha=0.15)
         axes[0, col].set_title(f"K = {k}, {ss} worker")
         axes[1, col].set_xlabel("env steps")
     axes[0, 0].set_ylabel("eval success rate")
@@ -296,6 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--features", default=",".join(feats.FEATURES), help="comma-separated discriminator features")
     p.add_argument("--k", default="1,3,5", help="comma-separated option lengths K")
     p.add_argument("--shortsighted", default="hard", help="comma-separated worker modes: hard, soft")
+    p.add_argument("--pretrain", default="0", help="comma-separated pre-training fractions rho of --steps, as "
+                   "decimals or p/q (0: joint training; the paper's baseline: 1/16,1/8,1/4)")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 (with --seed-base: base .. base + N - 1)")
     p.add_argument("--seed-base", type=int, default=0)
     p.add_argument("--steps", type=float, required=True, help="env steps per run")
@@ -323,9 +354,14 @@ def main(argv=None) -> int:
             ks = _csv(args.k, int)
         except ValueError:
             raise ValueError(f"--k must be comma-separated integers, got {args.k!r}") from None
+        try:
+            fractions = _csv(args.pretrain, lambda v: float(fractions_module.Fraction(v)))
+        except (ValueError, ZeroDivisionError):
+            raise ValueError(f"--pretrain must be comma-separated fractions (0.125 or 1/8), got {args.pretrain!r}") \
+                from None
         cfgs = grid(args.env, _csv(args.features), ks, _csv(args.shortsighted),
                     list(range(args.seed_base, args.seed_base + args.seeds)), int(args.steps),
-                    parse_sets(args.set, "--set"), env_overrides)
+                    parse_sets(args.set, "--set"), env_overrides, fractions)
         out = args.out or os.path.join(
             "runs", f"sweep_{cfgs[0].env}_{datetime.datetime.now():%Y%m%d-%H%M%S}")
         if os.path.exists(os.path.join(out, "summary.json")):

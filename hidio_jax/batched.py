@@ -3,10 +3,11 @@ and the loop's iteration vmapped over it, as PureJaxRL trains many seeds at once
 
 Runs may differ in `VARYING`: loop.seed (a key in the state) and, for HIDIO, hidio.option_length (K),
 hidio.feature and hidio.shortsighted (`OptionHypers` values in the state; shapes hold the largest K and the
-longest feature, zero padded). Every other field must match, since it fixes a shape (envs, replay, networks,
-batch) or is a constant of the program (learning rates, gamma, warm-up). Each run starts from the state it
-would start from alone (`Trainer.init` with its own agent, zero padded) and takes the same keys, so it gives
-the results it gives alone up to float rounding (tests/test_sweep.py states the tolerance).
+longest feature, zero padded) and hidio.pretrain_steps (a `PretrainClock` value, in every run's state where
+one run pre-trains: 0 there is joint training). Every other field must match, since it fixes a shape (envs,
+replay, networks, batch) or is a constant of the program (learning rates, gamma, warm-up). Each run starts
+from the state it would start from alone (`Trainer.init` with its own agent, zero padded) and takes the same
+keys, so it gives the results it gives alone up to float rounding (tests/test_sweep.py states the tolerance).
 
     runs = BatchedRuns.build([cfg_a, cfg_b, ...])
     state = runs.init()                      # leaves [R, ...]
@@ -33,7 +34,7 @@ from hidio_jax.evaluate import eval_key, make_evaluator
 from hidio_jax.experiment import build
 from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState, once_options
 
-VARYING = ("loop.seed", "hidio.option_length", "hidio.feature", "hidio.shortsighted")
+VARYING = ("loop.seed", "hidio.option_length", "hidio.feature", "hidio.shortsighted", "hidio.pretrain_steps")
 
 
 def shared_config(configs: list[ExperimentConfig]) -> dict:
@@ -93,7 +94,9 @@ class BatchedRuns:
             hs = [c.hidio for c in configs]
             features = tuple(dict.fromkeys(h.feature for h in hs))
             agent = agent.with_shapes(max(h.option_length for h in hs), min(h.option_length for h in hs), features)
-            run_agents = tuple(agent.with_run(h.option_length, h.feature, h.shortsighted) for h in hs)
+            agent = dataclasses.replace(agent, pretrain_clock=any(h.pretrain_steps > 0 for h in hs))
+            run_agents = tuple(agent.with_run(h.option_length, h.feature, h.shortsighted, h.pretrain_steps)
+                               for h in hs)
         trainer = dataclasses.replace(base.trainer, agent=agent)
         loop = configs[0].loop
         evaluate_one = make_evaluator(base.env, agent, loop.eval_episodes, loop.action_repeat, jit=False)

@@ -155,6 +155,11 @@ class HIDIOConfig:
     # Options drawn uniformly from [-1, 1]^D instead of by the scheduler while training (the worker and the
     # discriminator learn alone: the paper's pre-training baseline, and the option-discovery check in the tests).
     uniform_options: bool = False
+    # > 0: the paper's pre-training baseline (section 4.3). For the first pretrain_steps env steps the worker and
+    # the discriminator learn alone on uniform options while the scheduler waits; from then on they, and the
+    # observation statistics, stay fixed and only the scheduler learns. The paper's fractions rho of the budget
+    # (1/16, 1/8, 1/4) are rho * loop.total_steps. A value in the run's state: runs differing in it batch together.
+    pretrain_steps: int = 0
     # > 0: the scheduler's whole update on this GPU stream while the worker's and the discriminator's run on the
     # main one (hidio_jax/streams.py; the same arithmetic). The scheduler's own sac.critic_stream is then 0 (XLA
     # does not nest them); one device only (its gradient average would sit inside the stream). 0: one stream.
@@ -173,6 +178,11 @@ class HIDIOConfig:
         if self.shortsighted not in ("hard", "soft"):
             raise ValueError(f"hidio.shortsighted must be one of ['hard', 'soft'], got {self.shortsighted!r}")
         _positive(self, "worker_embed")
+        if self.pretrain_steps < 0:
+            raise ValueError(f"hidio.pretrain_steps must be >= 0 (0: joint training), got {self.pretrain_steps}")
+        if self.pretrain_steps and self.uniform_options:
+            raise ValueError(f"hidio.pretrain_steps={self.pretrain_steps} with hidio.uniform_options=true: the "
+                             "scheduler would never act; use one of them")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,6 +205,10 @@ class ExperimentConfig:
         if self.sac.batch_size % self.loop.devices:
             raise ValueError(f"sac.batch_size={self.sac.batch_size} does not split over loop.devices="
                              f"{self.loop.devices}: use a multiple of {self.loop.devices}")
+        if self.algo == "hidio" and self.hidio.pretrain_steps >= self.loop.total_steps:
+            raise ValueError(f"hidio.pretrain_steps={self.hidio.pretrain_steps} is not below loop.total_steps="
+                             f"{self.loop.total_steps}: the scheduler would never train (hidio.uniform_options=true "
+                             "trains the worker alone)")
         if self.algo == "hidio" and self.hidio.scheduler_stream and self.loop.devices > 1:
             raise ValueError(f"hidio.scheduler_stream={self.hidio.scheduler_stream} needs loop.devices=1 (the "
                              f"scheduler's gradient average would run inside the stream), got {self.loop.devices}")

@@ -9,7 +9,8 @@ device; Python only logs, evaluates and checkpoints between chunks.
 An agent provides: init(key), init_carry(num_envs) (its per-env acting state), act(state, carry, obs, key,
 random, deterministic) -> (action, carry), observe(state, carry, obs, action, next_env_state) -> (carry, record),
 step_stats(record) -> dict of per-step counts to sum, update_obs_stats(state, records) -> state (its running
-observation statistics with a rollout added, or the state as it was), init_replay(record_example, rows),
+observation statistics with a rollout added, or the state as it was), with_env_steps(state, env_steps) -> state
+(the state as of an iteration that begins at env_steps: HIDIO's pre-training clock), init_replay(record_example, rows),
 insert(replay, records), can_train(replay), sample(state, replay, key) -> one update's gathers, learn(state,
 sample, key) -> (state, metrics), and update(state, replay, key): learn on a sample, their keys split from key.
 The env axis is explicit everywhere and no global state is read, so a multi-device version only has to shard that
@@ -125,16 +126,17 @@ class Trainer:
         key, k_roll, k_upd = jax.random.split(ts.key, 3)
         k_roll, k_upd = parallel.local_key(k_roll, self.axis), parallel.local_key(k_upd, self.axis)
         random = ts.env_steps < self.warmup_steps
+        agent_state = self.agent.with_env_steps(ts.agent, ts.env_steps)
 
         def step(c, k):
-            return self._rollout_step(ts.agent, *c, k, random)
+            return self._rollout_step(agent_state, *c, k, random)
 
         (env_state, carry), (records, stats) = jax.lax.scan(
             step, (ts.env_state, ts.carry), jax.random.split(k_roll, self.rollout_length))
         stats = parallel.psum(jax.tree_util.tree_map(jnp.sum, stats), self.axis)
         replay = self.agent.insert(ts.replay, records)
         # Before the updates (and from the warm-up on), so that they read this rollout at the scale the next acts at.
-        agent_state = self.agent.update_obs_stats(ts.agent, records)
+        agent_state = self.agent.update_obs_stats(agent_state, records)
         env_steps = ts.env_steps + stats["env_steps"]
         train = (env_steps >= self.warmup_steps) & self.agent.can_train(replay)
 

@@ -55,9 +55,13 @@ def update_if(pred, update, state):
     its predicate to the host and blocks until the stream drains (a host sync per call, inside the scanned chunk),
     while the work it would save is only the warm-up's few iterations."""
     new, metrics = update(state)
-    keep = lambda a, b: jnp.where(pred, a, b)  # noqa: E731
-    return (jax.tree_util.tree_map(keep, new, state),
+    return (keep_if(pred, new, state),
             jax.tree_util.tree_map(lambda m: jnp.where(pred, m, jnp.zeros_like(m)), metrics))
+
+
+def keep_if(pred, a, b):
+    """`a` where pred holds, else `b`, leaf by leaf (a select, not a branch: see update_if)."""
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(pred, x, y), a, b)
 
 
 def polyak(target, online, tau):

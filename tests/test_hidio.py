@@ -240,3 +240,75 @@ def test_scheduler_stream_settings_are_checked():
     with pytest.raises(ValueError, match="hidio.scheduler_stream=1 needs loop.devices=1"):
         config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": 1, "loop.devices": 2,
                                                           "loop.num_envs": 8}).validate()
+
+
+def _pretraining_agent(until, **overrides):
+    cfg = config_lib.experiment_config("pusher", "hidio", {
+        "hidio.option_length": 3, "hidio.option_dim": 2, "sac.hidden": (8,), "hidio.worker_hidden": (8,),
+        "hidio.worker_embed": 8, "hidio.discriminator_hidden": (8,), "sac.batch_size": 16,
+        "hidio.scheduler_warmup": 0, "hidio.pretrain_steps": until, **overrides})
+    return HIDIOAgent.from_config(cfg, OBS, ACT)
+
+
+def _changed(a, b) -> bool:
+    return any(bool(jnp.any(x != y)) for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b),
+                                                     strict=True))
+
+
+def test_pretraining_trains_the_worker_alone_then_only_the_scheduler():
+    """The paper's pre-training baseline (section 4.3): before hidio.pretrain_steps the worker and the discriminator
+    learn and the scheduler waits; from then on only the scheduler learns, the discriminator's loss still reported."""
+    agent = _pretraining_agent(100)
+    state, _, records = _simulate(agent)
+    assert state.pretrain is not None and int(state.pretrain.until) == 100
+    replay = agent.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], records), T), records)
+    update = jax.jit(agent.update)
+    before = agent.with_env_steps(state, 99)
+    after_pre, m_pre = update(before, replay, jax.random.PRNGKey(1))
+    assert not _changed(after_pre.scheduler, before.scheduler)
+    assert _changed(after_pre.worker, before.worker) and _changed(after_pre.disc_params, before.disc_params)
+    assert float(m_pre["scheduler_critic_loss"]) == 0.0
+    past = agent.with_env_steps(state, 100)
+    after, m = update(past, replay, jax.random.PRNGKey(1))
+    assert _changed(after.scheduler, past.scheduler)
+    for part in ("worker", "disc_params", "disc_opt"):
+        assert not _changed(getattr(after, part), getattr(past, part)), part
+    assert float(m["scheduler_critic_loss"]) > 0 and float(m["disc_loss"]) > 0
+
+
+def test_pretraining_options_are_uniform_whatever_the_scheduler():
+    agent = _pretraining_agent(100)
+    state = agent.init(jax.random.PRNGKey(0))
+    other = state.replace(scheduler=state.scheduler.replace(
+        actor_params=jax.tree_util.tree_map(lambda p: p + 3.0, state.scheduler.actor_params)))
+    act = jax.jit(agent.act)
+    obs, key = jnp.asarray([[0.0, 0.5], [1.0, -0.5]]), jax.random.PRNGKey(7)
+
+    def options(s, env_steps):
+        return np.asarray(act(agent.with_env_steps(s, env_steps), agent.init_carry(2), obs, key, False)[1].option)
+
+    np.testing.assert_array_equal(options(state, 50), options(other, 50))  # drawn, not the scheduler's
+    assert not np.allclose(options(state, 100), options(other, 100))  # the scheduler's own
+
+
+def test_pretraining_fixes_the_observation_statistics_after_it():
+    agent = _pretraining_agent(100, **{"sac.normalize_observations": True})
+    state, _, records = _simulate(agent)
+    grown = agent.update_obs_stats(agent.with_env_steps(state, 99), records)
+    assert _changed(grown.obs_norm, state.obs_norm)
+    fixed = agent.update_obs_stats(agent.with_env_steps(grown, 100), records)
+    assert not _changed(fixed.obs_norm, grown.obs_norm)
+
+
+def test_pretrain_steps_are_checked():
+    with pytest.raises(ValueError, match="hidio.pretrain_steps must be >= 0 .* got -1"):
+        config_lib.experiment_config("reacher", "hidio", {"hidio.pretrain_steps": -1}).validate()
+    with pytest.raises(ValueError, match="hidio.pretrain_steps=10 with hidio.uniform_options=true"):
+        config_lib.experiment_config("reacher", "hidio", {"hidio.pretrain_steps": 10,
+                                                          "hidio.uniform_options": True}).validate()
+    with pytest.raises(ValueError, match="hidio.pretrain_steps=100 is not below loop.total_steps=100"):
+        config_lib.experiment_config("reacher", "hidio", {"hidio.pretrain_steps": 100,
+                                                          "loop.total_steps": 100}).validate()
+    # Without pre-training the state has no clock, and acting and learning are as before it existed.
+    assert HIDIOAgent.from_config(config_lib.experiment_config("reacher", "hidio"), 4, 2).init(
+        jax.random.PRNGKey(0)).pretrain is None

@@ -14,6 +14,12 @@ One update: a batch of step windows trains the discriminator and, with rewards r
 current parameters, the worker; a batch of option transitions trains the scheduler (once it holds
 hidio.scheduler_warmup of them).
 
+Pre-training (the paper's baseline of section 4.3, hidio.pretrain_steps > 0): a `PretrainClock` in the state,
+set from the run's env steps at every iteration (`with_env_steps`), first has the options drawn uniformly and the
+scheduler wait, then holds the worker, the discriminator and the observation statistics fixed while the scheduler
+learns. The switch is a value, not a branch: one program for both phases, and for runs that switch at different
+steps.
+
 Shapes and values: K, the feature and hard/soft are `OptionHypers` in the state, values rather than shapes, so
 that runs which differ in them share one compiled program (hidio_jax/batched.py, the sweep). The agent's static
 `max_option_length` and `features` fix the shapes: option slots beyond K stay zero, and each feature is zero
@@ -39,7 +45,7 @@ from hidio_jax import replay as rb
 from hidio_jax.discriminator import Discriminator, discriminator_loss, intrinsic_reward
 from hidio_jax.networks import WorkerTorso, target_entropy
 from hidio_jax.parallel import pmean, psum
-from hidio_jax.sac import SAC, Batch, SACState, update_if
+from hidio_jax.sac import SAC, Batch, SACState, keep_if, update_if
 from hidio_jax.streams import on_stream
 
 
@@ -51,6 +57,22 @@ class OptionHypers:
 
 
 @flax.struct.dataclass
+class PretrainClock:
+    until: jax.Array  # int32: env steps of pre-training; 0: joint training throughout
+    env_steps: jax.Array  # int32: env steps the run had collected when this iteration began
+
+    @property
+    def pretraining(self) -> jax.Array:
+        """Options uniform, the scheduler waiting."""
+        return self.env_steps < self.until
+
+    @property
+    def frozen(self) -> jax.Array:
+        """Past pre-training: the worker, the discriminator and the observation statistics held fixed."""
+        return (self.until > 0) & (self.env_steps >= self.until)
+
+
+@flax.struct.dataclass
 class HIDIOState:
     scheduler: SACState
     worker: SACState
@@ -58,6 +80,7 @@ class HIDIOState:
     disc_opt: Any
     hypers: OptionHypers
     obs_norm: Any = None  # normalizer.ObsStats, read by all three networks; None: off (sac.normalize_observations)
+    pretrain: Any = None  # PretrainClock where the run's family pre-trains (hidio.pretrain_steps); None: never
 
 
 @flax.struct.dataclass
@@ -101,6 +124,8 @@ class HIDIOAgent:
     axis_name: str | None = None  # data parallel (hidio_jax/parallel.py); see with_devices
     scheduler_stream: int = 0  # > 0: the scheduler's update on this GPU stream, beside the worker's (streams.py)
     normalize_observations: bool = False
+    pretrain_steps: int = 0  # this run's hidio.pretrain_steps (a value in its state: see with_run)
+    pretrain_clock: bool = False  # the state carries a PretrainClock: some run of the family pre-trains
 
     @classmethod
     def from_config(cls, cfg, obs_size: int, action_size: int) -> HIDIOAgent:
@@ -114,7 +139,8 @@ class HIDIOAgent:
         agent = cls(scheduler, worker, Discriminator(tuple(h.discriminator_hidden), h.option_dim), obs_size,
                     action_size, h.option_length, h.option_dim, h.feature, h.shortsighted, s.gamma, s.batch_size,
                     s.learning_rate, h.scheduler_warmup, h.uniform_options, h.worker_embed,
-                    scheduler_stream=h.scheduler_stream, normalize_observations=s.normalize_observations)
+                    scheduler_stream=h.scheduler_stream, normalize_observations=s.normalize_observations,
+                    pretrain_steps=h.pretrain_steps, pretrain_clock=h.pretrain_steps > 0)
         return agent.with_shapes()
 
     def with_shapes(self, max_option_length: int = 0, min_option_length: int = 0,
@@ -137,10 +163,10 @@ class HIDIOAgent:
                                    scheduler=dataclasses.replace(self.scheduler, axis_name=axis),
                                    worker=dataclasses.replace(self.worker, axis_name=axis))
 
-    def with_run(self, option_length: int, feature: str, shortsighted: str) -> HIDIOAgent:
+    def with_run(self, option_length: int, feature: str, shortsighted: str, pretrain_steps: int = 0) -> HIDIOAgent:
         """The same shapes, initialising (`init`, `init_replay`) the run with these option settings."""
-        return dataclasses.replace(self, option_length=option_length, feature=feature,
-                                   shortsighted=shortsighted).with_shapes(
+        return dataclasses.replace(self, option_length=option_length, feature=feature, shortsighted=shortsighted,
+                                   pretrain_steps=pretrain_steps).with_shapes(
             self.max_option_length, self.min_option_length, self.features)
 
     # --- shapes -------------------------------------------------------------------------------------------------
@@ -197,7 +223,16 @@ class HIDIOAgent:
         if (own.max_option_length, own.features) != (self.max_option_length, self.features):
             params = jax.tree_util.tree_map(_pad_to, params, jax.eval_shape(self._init_params, key))
         obs_norm = normalizer.init(self.obs_size) if self.normalize_observations else None
-        return HIDIOState(*params, self.hypers(), obs_norm)
+        clock = None
+        if self.pretrain_clock:
+            clock = PretrainClock(jnp.asarray(self.pretrain_steps, jnp.int32), jnp.zeros((), jnp.int32))
+        return HIDIOState(*params, self.hypers(), obs_norm, clock)
+
+    def with_env_steps(self, state: HIDIOState, env_steps) -> HIDIOState:
+        """The state as of an iteration that begins at `env_steps`: the pre-training clock set (a no-op without)."""
+        if state.pretrain is None:
+            return state
+        return state.replace(pretrain=state.pretrain.replace(env_steps=jnp.asarray(env_steps, jnp.int32)))
 
     def init_carry(self, num_envs: int) -> OptionCarry:
         K = self.max_option_length
@@ -223,6 +258,8 @@ class HIDIOAgent:
             u = self.scheduler.act(state.scheduler.actor_params, obs, k_s, deterministic)
             if not deterministic:
                 explore = jnp.logical_or(random, self.uniform_options)
+                if state.pretrain is not None:
+                    explore = jnp.logical_or(explore, state.pretrain.pretraining)
                 u = jnp.where(explore, jax.random.uniform(k_ru, u.shape, minval=-1.0, maxval=1.0), u)
         u = jnp.where(new[:, None], u, carry.option)
         prev_states = jnp.where(new[:, None, None], 0.0, carry.states)
@@ -258,8 +295,12 @@ class HIDIOAgent:
         return {"option_switches": jnp.sum(record["option_end"])}
 
     def update_obs_stats(self, state: HIDIOState, records) -> HIDIOState:
-        """The observation statistics with a rollout's records [T, N, ...] added (a no-op with them off)."""
-        return state.replace(obs_norm=normalizer.update(state.obs_norm, records["obs"], self.axis_name))
+        """The observation statistics with a rollout's records [T, N, ...] added (a no-op with them off, and once
+        pre-training is over: the fixed worker and discriminator keep reading what they learnt on)."""
+        stats = normalizer.update(state.obs_norm, records["obs"], self.axis_name)
+        if state.pretrain is not None and stats is not None:
+            stats = keep_if(state.pretrain.frozen, state.obs_norm, stats)
+        return state.replace(obs_norm=stats)
 
     # --- replay -------------------------------------------------------------------------------------------------
     def init_replay(self, record, rows: int) -> HIDIOReplay:
@@ -348,8 +389,10 @@ class HIDIOAgent:
         def scheduler_side(ready, s, batch, key):  # needs nothing of the worker's: it may run beside it
             return update_if(ready, lambda st: self.scheduler.update(st, batch, key), s)
 
-        scheduler, sm = on_stream(self.scheduler_stream, scheduler_side, sample["scheduler_ready"], state.scheduler,
-                                  sched_batch, k_su)
+        ready = sample["scheduler_ready"]
+        if state.pretrain is not None:
+            ready = ready & ~state.pretrain.pretraining
+        scheduler, sm = on_stream(self.scheduler_stream, scheduler_side, ready, state.scheduler, sched_batch, k_su)
 
         next_obs = window["next_obs"][:, -1]
         next_option, _ = self.scheduler.sample(state.scheduler.actor_params, next_obs, k_next)
@@ -370,6 +413,9 @@ class HIDIOAgent:
 
         worker, wm = self.worker.update(
             state.worker, Batch(inp, window["action"][:, -1], reward, discount, nxt), k_wu)
+        if state.pretrain is not None:  # computed, and reported, but not applied once fixed
+            old = (state.worker, state.disc_params, state.disc_opt)
+            worker, disc_params, disc_opt = keep_if(state.pretrain.frozen, old, (worker, disc_params, disc_opt))
 
         metrics = {"disc_loss": dl, "intrinsic_reward": jnp.mean(reward),
                    **{f"worker_{k}": v for k, v in wm.items() if k not in ("alpha_loss",)},

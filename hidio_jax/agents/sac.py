@@ -64,6 +64,9 @@ class SACAgent:
         """The observation statistics with a rollout's records [T, N, ...] added (a no-op with them off)."""
         return state.replace(obs_norm=normalizer.update(state.obs_norm, records["obs"], self.learner.axis_name))
 
+    def with_env_steps(self, state: SACState, env_steps) -> SACState:
+        return state
+
     def init_replay(self, record, rows: int) -> rb.Replay:
         return rb.init(record, rows)
 
