@@ -29,6 +29,9 @@ TRACKED = {
     "goal_task": [("robot", "body", "robot")],
     "kick_ball": [("ball", "body", "ball"), ("robot", "body", "robot")],
 }
+# The diff-drive arena (walls at x = -5.7 and y = +-5.7, none on +x) with a margin: what leaves it through the
+# open side can roll on for tens of metres, which would shrink the arena to a corner of the picture.
+VIEW = {"goal_task": (-6.2, 6.2), "kick_ball": (-6.2, 6.2)}
 
 
 def option_paths(path: str, n: int, seed: int = 0, run: int | None = None) -> dict:
@@ -57,7 +60,7 @@ def plot(result: dict, out: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = plt.subplots(figsize=(7.2, 6))
     colours = plt.cm.tab10(np.linspace(0, 1, max(10, len(result["options"]))))
     for j, paths in enumerate(result["paths"].values()):
         for i, p in enumerate(paths):
@@ -71,7 +74,15 @@ def plot(result: dict, out: str) -> None:
                  + (f", dashed: {', '.join(list(result['paths'])[1:])}" if len(result["paths"]) > 1 else ""),
                  fontsize=9)
     ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal")
-    ax.legend(fontsize=7, loc="best")
+    view = VIEW.get(result["env"])
+    if view is not None:
+        ax.set(xlim=view, ylim=view)
+        ends = {label: sum(1 for p in paths if max(abs(p[-1][0]), abs(p[-1][1])) > view[1])
+                for label, paths in result["paths"].items()}
+        left = ", ".join(f"{label} {k}" for label, k in ends.items() if k)
+        if left:
+            ax.text(0.01, 0.01, f"ending outside this view: {left}", transform=ax.transAxes, fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
