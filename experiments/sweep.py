@@ -27,12 +27,12 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import fractions as fractions_module
 import itertools
 import json
 import os
 import sys
 import time
+from fractions import Fraction
 
 import jax
 import numpy as np
@@ -355,7 +355,7 @@ def main(argv=None) -> int:
         except ValueError:
             raise ValueError(f"--k must be comma-separated integers, got {args.k!r}") from None
         try:
-            fractions = _csv(args.pretrain, lambda v: float(fractions_module.Fraction(v)))
+            fractions = _csv(args.pretrain, lambda v: float(Fraction(v)))
         except (ValueError, ZeroDivisionError):
             raise ValueError(f"--pretrain must be comma-separated fractions (0.125 or 1/8), got {args.pretrain!r}") \
                 from None

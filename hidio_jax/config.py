@@ -152,8 +152,9 @@ class HIDIOConfig:
     discriminator_hidden: tuple[int, ...] = (64, 64)
     scheduler_target_entropy_delta: float = 0.2
     scheduler_warmup: int = 0  # option transitions in replay before the scheduler trains (reference: 50k)
-    # Options drawn uniformly from [-1, 1]^D instead of by the scheduler while training (the worker and the
-    # discriminator learn alone: the paper's pre-training baseline, and the option-discovery check in the tests).
+    # Options drawn uniformly from [-1, 1]^D instead of by the scheduler while training, the whole run (the worker
+    # and the discriminator learn alone: the option-discovery check in the tests, KickBall's options-as-exploration
+    # run). The paper's pre-training baseline, which then trains the scheduler, is pretrain_steps below.
     uniform_options: bool = False
     # > 0: the paper's pre-training baseline (section 4.3). For the first pretrain_steps env steps the worker and
     # the discriminator learn alone on uniform options while the scheduler waits; from then on they, and the

@@ -309,6 +309,6 @@ def test_pretrain_steps_are_checked():
     with pytest.raises(ValueError, match="hidio.pretrain_steps=100 is not below loop.total_steps=100"):
         config_lib.experiment_config("reacher", "hidio", {"hidio.pretrain_steps": 100,
                                                           "loop.total_steps": 100}).validate()
-    # Without pre-training the state has no clock, and acting and learning are as before it existed.
+    # Without pre-training the state has no clock (that a clock at 0 is joint training: tests/test_sweep.py).
     assert HIDIOAgent.from_config(config_lib.experiment_config("reacher", "hidio"), 4, 2).init(
         jax.random.PRNGKey(0)).pretrain is None
