@@ -4,7 +4,8 @@
 # nothing the run did not: its compile lines are counted); 3. the GoalTask loop at 128 x 25 against 32 x 100 with
 # brax's SAC and the raw env (issue #7); 4. the Pusher loop at 2048 envs, replay ratios 1 and 64, against brax's.
 # Between 2 and 3: the bare learner, ours against brax's SGD step (experiments/bench/learner.py --algos sac,brax).
-# Results and logs land in $OUT. BUDGET_S: seconds the whole command may take (default 580).
+# Results and logs land in $OUT. BUDGET_S: seconds the whole command may take (default 580). REPLAY: the Pusher loop's
+# replay size (default the bench's 2^19; our Pusher config's own 4000000 shows brax's full-buffer roll at full size).
 set -o pipefail
 : "${OUT:?set OUT}" "${BUDGET_S:=580}" "${PY:=python3}"
 quiet() { grep -v -e '^Failed to import' -e '^ '; }
@@ -30,5 +31,5 @@ t=$(left); [ "$t" -gt 210 ] && t=210
   --ratios 32 --no-split --raw --brax --seconds 3 2>&1 | quiet | tail -n 14
 t=$(left)
 [ "$t" -gt 60 ] && timeout "$t" $PY -m experiments.bench.loop --task pusher --algos sac,hidio --num-envs 2048 \
-  --batch 2048 --ratios 1,64 --raw --brax --seconds 3 2>&1 | quiet | tail -n 14
+  --batch 2048 --ratios 1,64 --replay "${REPLAY:-524288}" --raw --brax --seconds 3 2>&1 | quiet | tail -n 14
 ls "$OUT"
