@@ -15,11 +15,15 @@ from envs_mjx.diff_drive import DiffDriveConfig, DiffDriveTask, place_objects, p
 
 BALL_RADIUS = 0.127  # fixed by the model (assets/kick_ball.xml)
 OBSERVATIONS = ("world", "world_sincos", "egocentric")
+PARKED_AT = jnp.array([100.0, 100.0], jnp.float32)  # distractors left out of play: 10 m apart from here on
 
 
 @dataclasses.dataclass(frozen=True)
 class KickBallConfig(DiffDriveConfig):
     episode_length: int = 200
+    # The model holds 3 (ENVS.md, the paper's appendix). Fewer parks the rest far outside the arena, where nothing
+    # touches them and their penalty never applies: a departure, for finding out why KickBall falls short (README,
+    # KickBall). The reference code's KickingBallTask places none, and KickBall's observation never shows them.
     num_distractors: int = 3
     placement_radius: float = 2.0  # distractors at rho ~ U(0, 2) around the agent
     ball_half_extent: float = 1.0  # ball uniform in [-1, 1]^2 ...
@@ -39,8 +43,9 @@ class KickBallConfig(DiffDriveConfig):
 
     def validate(self) -> None:
         super().validate()
-        if self.num_distractors != 3:
-            raise ValueError(f"kick_ball's model has 3 distractors, got num_distractors={self.num_distractors}")
+        if not 0 <= self.num_distractors <= 3:
+            raise ValueError(f"kick_ball's model has 3 distractors: num_distractors must be 0, 1, 2 or 3, "
+                             f"got {self.num_distractors}")
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"unknown observation {self.observation!r}; valid: {list(OBSERVATIONS)}")
 
@@ -67,8 +72,11 @@ class KickBall(DiffDriveTask):
 
         ball_cfg = dataclasses.replace(c, min_separation=c.ball_min_agent_distance)
         ball = place_objects(k_ball, 1, ball_sampler, agent, ball_cfg)
-        dis = place_objects(k_dis, c.num_distractors, polar_sampler(c.placement_radius, agent[0]),
+        # All three are drawn whatever num_distractors is, so that the ball and the kept ones are the same draws.
+        dis = place_objects(k_dis, len(self.distractor_bodies), polar_sampler(c.placement_radius, agent[0]),
                             jnp.concatenate([agent, ball]), c)
+        parked = PARKED_AT + jnp.arange(len(self.distractor_bodies), dtype=jnp.float32)[:, None] * 10.0
+        dis = jnp.where(jnp.arange(len(self.distractor_bodies))[:, None] < c.num_distractors, dis, parked)
         mocap = self._init_data.mocap_pos.at[self._distractors, :2].set(dis)
         ball_q = jnp.concatenate([ball[0], jnp.array([BALL_RADIUS, 1.0, 0.0, 0.0, 0.0])])
         qpos = jnp.concatenate([jnp.zeros(3), ball_q]).astype(jnp.float32)

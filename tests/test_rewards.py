@@ -133,6 +133,26 @@ def test_kick_ball_observation_layouts():
         envs_mjx.base.replace_config(KickBallConfig(), {"observation": "ego"})
 
 
+def test_kick_ball_distractors_left_out_of_play_are_parked_outside_the_arena():
+    """num_distractors < 3 keeps the first ones where the default draw puts them (the ball too) and parks the
+    rest far outside, where no penalty reaches the robot; a count the model lacks is refused."""
+    from envs_mjx.kick_ball import KickBall, KickBallConfig
+
+    key = jax.random.PRNGKey(7)
+    full, one = (KickBall(KickBallConfig(num_distractors=n)) for n in (3, 1))
+    (q3, _, m3, _), (q1, _, m1, _) = full._reset_task(key), one._reset_task(key)
+    np.testing.assert_array_equal(np.asarray(q1), np.asarray(q3))
+    d3, d1 = (np.asarray(m)[np.asarray(full._distractors), :2] for m in (m3, m1))
+    np.testing.assert_array_equal(d1[0], d3[0])
+    assert np.all(np.abs(d3) <= 5.0) and np.all(np.abs(d1[1:]) >= 50.0)
+    data = _reset("kick_ball").pipeline_state
+    robot_at_parked = data.replace(qpos=data.qpos.at[:2].set(jnp.asarray(d1[1])), mocap_pos=m1)
+    assert float(one.penalties(robot_at_parked, jnp.zeros(2))["reward_distractor"]) == -0.5  # still a distractor
+    for bad in (4, -1):
+        with pytest.raises(ValueError, match=rf"num_distractors must be 0, 1, 2 or 3, got {bad}"):
+            envs_mjx.make("kick_ball", num_distractors=bad)
+
+
 @pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
 def test_placement_respects_arena_and_separation(name):
     env, states = envs_mjx.make(name), _resets(name)
