@@ -88,6 +88,20 @@ def test_env_set_rows_stay_apart_from_the_default_tasks_in_the_headline():
     assert scan["sac_over_brax"] == pytest.approx(2.0)
 
 
+def test_rows_at_another_replay_size_stay_apart_and_name_it():
+    """brax's insert rolls its whole buffer once full, so a loop's figure depends on the replay's size: rows
+    measured with --replay N keep their own key and headline row, and rows of the default size say theirs."""
+    base = "pusher/2048envs/batch2048"
+    rows = {f"{base}/sac/ratio1": {"env_steps_per_s": 90.0}, f"{base}/brax_sac/ratio1": {"env_steps_per_s": 100.0},
+            f"{base}/replay4000000/sac/ratio1": {"env_steps_per_s": 88.0},
+            f"{base}/replay4000000/brax_sac/ratio1": {"env_steps_per_s": 55.0}}
+    h = loop.headline({"card": "X", "date": "d", "jax": "j", "rows": rows})["rows"]
+    by = {r["replay_size"]: r for r in h}
+    assert sorted(by) == [loop.DEFAULT_REPLAY, 4000000]
+    assert by[loop.DEFAULT_REPLAY]["sac_over_brax"] == pytest.approx(0.9)
+    assert by[4000000]["sac_over_brax"] == pytest.approx(1.6) and by[4000000]["num_envs"] == 2048
+
+
 def test_kernels_of_the_scanned_update_count_the_bodies_of_its_calls():
     """experiments/bench/learner.py's count: fusions one each, a call or an async call (a part on a stream of its
     own) by its body's instructions, bookkeeping (tuples, parameters, async-done) not at all, conditionals apart."""

@@ -53,6 +53,7 @@ from hidio_jax.train import parse_sets
 
 NETS = {"sac.hidden": (256, 256), "sac.learning_rate": 1e-4, "sac.gamma": 0.99, "sac.tau": 0.005,
         "sac.target_update_period": 1}  # brax's SAC defaults, so that both sides train the same networks
+DEFAULT_REPLAY = 1 << 19  # transitions; rows at another size are keyed .../replay<N>/... (perf's replay_size)
 
 
 def updates_and_rollout(ratio: float, num_envs: int, batch: int) -> tuple[int, int]:
@@ -208,16 +209,18 @@ def headline(loop: dict) -> dict:
     and replay ratio, each loop's env steps/s, the raw env's at the same envs, and the ratios between them."""
     groups: dict[tuple, dict] = {}
     for key, row in loop["rows"].items():
-        task, envs, batch, kind, ratio = key.split("/")
-        groups.setdefault((task, envs, batch), {})[(kind, ratio)] = row
+        parts = key.split("/")
+        task, envs, batch, kind, ratio = parts if len(parts) == 5 else parts[:3] + parts[4:]
+        replay = int(parts[3][len("replay"):]) if len(parts) == 6 else DEFAULT_REPLAY
+        groups.setdefault((task, envs, batch, replay), {})[(kind, ratio)] = row
     out = []
-    for (variant, envs, batch), rows in sorted(groups.items()):
+    for (variant, envs, batch, replay), rows in sorted(groups.items()):
         task, _, env_set = variant.partition("[")
         raw = rows.get(("raw", "ratio0"), {}).get("env_steps_per_s")
         for ratio in sorted({r for k, r in rows if k != "raw"}, key=lambda r: float(r[len("ratio"):])):
             h = {"card": loop["card"], "task": task, "num_envs": int(envs[:-len("envs")]),
-                 "batch": int(batch[len("batch"):]), "replay_ratio": float(ratio[len("ratio"):]),
-                 "raw_env_steps_per_s": raw}
+                 "batch": int(batch[len("batch"):]), "replay_size": replay,
+                 "replay_ratio": float(ratio[len("ratio"):]), "raw_env_steps_per_s": raw}
             if env_set:
                 h["env_overrides"] = env_set.rstrip("]")
             for algo in ("hidio", "sac", "brax_sac"):
@@ -244,7 +247,7 @@ def main(argv=None):
     p.add_argument("--batch", type=int, default=2048)
     p.add_argument("--ratios", default="1,8,64")
     p.add_argument("--algos", default="sac,hidio")
-    p.add_argument("--replay", type=int, default=1 << 19, help="transitions held in total")
+    p.add_argument("--replay", type=int, default=DEFAULT_REPLAY, help="transitions held in total")
     p.add_argument("--brax", action="store_true", help="also brax's SAC trainer at each ratio")
     p.add_argument("--mesh", type=float, default=None, metavar="RATIO",
                    help="also the 1-device mesh path at this ratio (issue #9)")
@@ -278,6 +281,8 @@ def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tupl
     variant = ",".join(f"{k}={v}" for k, v in sorted(args.env_overrides.items()))
     base = f"{task}[{variant}]" if variant else task
     base = f"{base}/{num_envs}envs/batch{args.batch}"
+    if args.replay != DEFAULT_REPLAY:  # its own rows: brax's full-buffer roll grows with the replay
+        base = f"{base}/replay{args.replay}"
     table = []
 
     def record(kind: str, ratio, value: dict):
