@@ -6,6 +6,7 @@ Success: ball centre x < gate_x and |y| < gate_half_width: +1, episode ends. No 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -40,6 +41,11 @@ class KickBallConfig(DiffDriveConfig):
     # - "egocentric": that heading, and the ball's and the gate's positions relative to the robot and every
     #   velocity in the robot's frame, as GoalTask observes its goal; the robot's own position stays in the world.
     observation: str = "world"
+    # Weight w of a potential-based shaping term (Ng, Harada and Russell 1999), w * (Phi(s') - Phi(s)) with
+    # Phi = -(the ball's distance to the gate's centre + the robot's distance to the ball), both in the plane.
+    # 0 (the default): ENVS.md's sparse task. A diagnostic, not the paper's task: does our HIDIO learn KickBall
+    # when the reward says which way to go? Success and its metric are unchanged.
+    shaping: float = 0.0
 
     def validate(self) -> None:
         super().validate()
@@ -48,6 +54,8 @@ class KickBallConfig(DiffDriveConfig):
                              f"got {self.num_distractors}")
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"unknown observation {self.observation!r}; valid: {list(OBSERVATIONS)}")
+        if not (math.isfinite(self.shaping) and self.shaping >= 0):
+            raise ValueError(f"shaping must be a finite weight >= 0 (0: the sparse task), got {self.shaping}")
 
 
 class KickBall(DiffDriveTask):
@@ -59,6 +67,8 @@ class KickBall(DiffDriveTask):
 
     def __init__(self, config: KickBallConfig | None = None):
         super().__init__(config)
+        if self.config.shaping:  # its term is logged only where it exists: the sparse task's state is as before
+            self.task_metrics = (*type(self).task_metrics, "reward_shaping")
         self._ball_body = self.body_id("ball")
         self._gate_body = self.body_id("gate")
 
@@ -109,6 +119,12 @@ class KickBall(DiffDriveTask):
         ]
         return jnp.concatenate(parts).astype(jnp.float32)
 
+    def potential(self, data) -> jax.Array:
+        """-(ball to the gate's centre + robot to the ball), in the plane: the shaping's potential."""
+        ball, (xy, _) = self.ball_pos(data)[:2], self.robot_pose(data)
+        gate = jnp.array([self.config.gate_x, 0.0], jnp.float32)
+        return -(jnp.linalg.norm(ball - gate) + jnp.linalg.norm(xy - ball))
+
     def _task_step(self, state: State, data, action):
         c = self.config
         ball = self.ball_pos(data)
@@ -116,5 +132,8 @@ class KickBall(DiffDriveTask):
         goal_term = success.astype(jnp.float32)
         terms = {"reward_goal": goal_term, **self.penalties(data, action), "ball_x": ball[0]}
         reward = goal_term + terms["reward_action"] + terms["reward_distractor"]
+        if c.shaping:  # a Python branch on the config: the sparse task's program is unchanged
+            terms["reward_shaping"] = c.shaping * (self.potential(data) - self.potential(state.pipeline_state))
+            reward = reward + terms["reward_shaping"]
         info = self.advance_wheels(state.info, action)
         return self._observe(data, info), reward, goal_term, goal_term, terms, info

@@ -133,6 +133,28 @@ def test_kick_ball_observation_layouts():
         envs_mjx.base.replace_config(KickBallConfig(), {"observation": "ego"})
 
 
+def test_kick_ball_shaping_is_the_potential_difference_and_off_by_default():
+    """Phi = -(ball to the gate's centre + robot to the ball): the ball 1 m nearer the gate and the robot 0.5 m
+    farther from it raise Phi by 0.5; the term is w times that, and the sparse task has no such term."""
+    from envs_mjx.kick_ball import KickBall, KickBallConfig
+
+    s = _reset("kick_ball")
+    data = s.pipeline_state
+
+    def placed(robot_x, ball_x):
+        return data.replace(qpos=data.qpos.at[0].set(robot_x).at[1].set(0.0).at[3:5].set(jnp.array([ball_x, 0.0])))
+
+    before, after = placed(0.0, -1.0), placed(-0.5, -2.0)
+    shaped, sparse = KickBall(KickBallConfig(shaping=0.5)), envs_mjx.make("kick_ball")
+    r, _, _, terms = _task(shaped, s.replace(pipeline_state=before), after, np.zeros(2))
+    assert terms["reward_shaping"] == pytest.approx(0.25, abs=1e-5)
+    r0, _, _, terms0 = _task(sparse, s.replace(pipeline_state=before), after, np.zeros(2))
+    assert "reward_shaping" not in terms0 and r == pytest.approx(r0 + 0.25, abs=1e-5)
+    assert "reward_shaping" in shaped.task_metrics and "reward_shaping" not in sparse.task_metrics
+    with pytest.raises(ValueError, match="shaping must be a finite weight >= 0.*got -1.0"):
+        envs_mjx.make("kick_ball", shaping=-1.0)
+
+
 def test_kick_ball_distractors_left_out_of_play_are_parked_outside_the_arena():
     """num_distractors < 3 keeps the first ones where the default draw puts them (the ball too) and parks the
     rest far outside, where no penalty reaches the robot; a count the model lacks is refused."""
