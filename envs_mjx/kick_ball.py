@@ -16,7 +16,9 @@ from envs_mjx.diff_drive import DiffDriveConfig, DiffDriveTask, place_objects, p
 
 BALL_RADIUS = 0.127  # fixed by the model (assets/kick_ball.xml)
 OBSERVATIONS = ("world", "world_sincos", "egocentric")
-PARKED_AT = jnp.array([100.0, 100.0], jnp.float32)  # distractors left out of play: 10 m apart from here on
+# Distractors left out of play: 10 m apart from here on. A plain tuple: a jax array made at import would start
+# the XLA backend before a multi-process run can call jax.distributed.initialize.
+PARKED_AT = (100.0, 100.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,8 +87,9 @@ class KickBall(DiffDriveTask):
         # All three are drawn whatever num_distractors is, so that the ball and the kept ones are the same draws.
         dis = place_objects(k_dis, len(self.distractor_bodies), polar_sampler(c.placement_radius, agent[0]),
                             jnp.concatenate([agent, ball]), c)
-        parked = PARKED_AT + jnp.arange(len(self.distractor_bodies), dtype=jnp.float32)[:, None] * 10.0
-        dis = jnp.where(jnp.arange(len(self.distractor_bodies))[:, None] < c.num_distractors, dis, parked)
+        slot = jnp.arange(len(self.distractor_bodies))[:, None]
+        parked = jnp.asarray(PARKED_AT, jnp.float32) + 10.0 * slot.astype(jnp.float32)
+        dis = jnp.where(slot < c.num_distractors, dis, parked)
         mocap = self._init_data.mocap_pos.at[self._distractors, :2].set(dis)
         ball_q = jnp.concatenate([ball[0], jnp.array([BALL_RADIUS, 1.0, 0.0, 0.0, 0.0])])
         qpos = jnp.concatenate([jnp.zeros(3), ball_q]).astype(jnp.float32)

@@ -2,6 +2,7 @@
 run, with checkpoints and resume, is in test_checkpoint.py.)"""
 
 import json
+import os
 
 import jax
 import jax.numpy as jnp
@@ -139,3 +140,17 @@ def test_the_compilation_cache_folder_follows_the_environment():
     assert compile_cache.resolve({"JAX_COMPILATION_CACHE_DIR": "/y"}, None) is None  # jax's own, left alone
     assert compile_cache.resolve({}, "/z") is None
     assert compile_cache.enable() is None  # this session's cache (tests/conftest.py) is already set
+
+
+def test_importing_the_packages_starts_no_jax_backend():
+    """A multi-process run calls jax.distributed.initialize after these imports, and jax refuses once a backend
+    exists: a jax array built at import time (a module constant) would start one."""
+    import subprocess
+    import sys
+
+    code = ("import envs_mjx, hidio_jax.train, experiments.sweep, experiments.reproduce.driver\n"
+            "from jax._src import xla_bridge\n"
+            "assert not xla_bridge.backends_are_initialized(), 'a backend was started at import'\n")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
