@@ -3,6 +3,8 @@ run, with checkpoints and resume, is in test_checkpoint.py.)"""
 
 import json
 import os
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -145,9 +147,6 @@ def test_the_compilation_cache_folder_follows_the_environment():
 def test_importing_the_packages_starts_no_jax_backend():
     """A multi-process run calls jax.distributed.initialize after these imports, and jax refuses once a backend
     exists: a jax array built at import time (a module constant) would start one."""
-    import subprocess
-    import sys
-
     code = ("import envs_mjx, hidio_jax.train, experiments.sweep, experiments.reproduce.driver\n"
             "from jax._src import xla_bridge\n"
             "assert not xla_bridge.backends_are_initialized(), 'a backend was started at import'\n")
