@@ -118,3 +118,29 @@ def test_the_table_names_each_groups_physics_step_and_refuses_a_mix(tmp_path):
     assert driver.physics([str(tmp_path / "before")]) == "25 ms x 4"
     with pytest.raises(ValueError, match=r"mix physics steps \['12.5 ms x 8', '25 ms x 4'\]"):
         driver.physics([str(tmp_path / "now"), str(tmp_path / "before")])
+
+
+def test_a_task_variant_is_trained_as_asked_and_its_table_kept_out_of_the_papers(tmp_path, monkeypatch, capsys):
+    """--env-set changes the task of every run; the summary names the change and, unless --results says otherwise,
+    goes to --out, not to experiments/results' paper table."""
+    paper = tmp_path / "paper_results"
+    monkeypatch.setattr(driver, "RESULTS", str(paper))
+    cfg = driver.method_config("kick_ball", "sac", 0, 100, {}, {"shaping": 1.0})
+    assert dict(cfg.env_overrides) == {"shaping": 1.0}
+    out = tmp_path / "repro"
+    run = driver.run_dir(str(out), "sac", 0)
+    os.makedirs(run)
+    with open(os.path.join(run, "config.json"), "w") as f:
+        json.dump({**cfg.to_dict(), "device": "cpu"}, f)
+    with open(os.path.join(run, "metrics.jsonl"), "w") as f:
+        f.write(json.dumps({"env_steps": 100, "eval_success_rate": 0.25, "eval_return_mean": 0.0, "eval_episodes": 4,
+                            "wall_s": 3.0, "total_wall_s": 3.0}) + "\n")
+    args = ["--methods", "sac", "--seeds", "1", "--steps", "100", "--out", str(out), "--summarize-only"]
+    assert driver.main("kick_ball", [*args, "--env-set", "shaping=1.0"]) == 0
+    assert not paper.exists()
+    row = json.load(open(out / "reproduction.json"))["kick_ball"]["sac"]
+    assert row["env_overrides"] == {"shaping": 1.0} and row["success_mean"] == 0.25
+    assert "| kick_ball (shaping=1.0) | sac |" in (out / "REPRODUCTION.md").read_text()
+    with pytest.raises(SystemExit):
+        driver.main("kick_ball", [*args, "--env-set", "shapin=1.0"])
+    assert "unknown env override 'shapin' for KickBallConfig; valid: [" in capsys.readouterr().err

@@ -47,13 +47,15 @@ PAPER = {"reacher": "HIDIO solves it; SAC, SAC+ActRepeat fail",
          "kick_ball": "HIDIO 30-40%; SAC, SAC+ActRepeat fail"}
 
 
-def method_config(task: str, method: str, seed: int, steps: int, overrides: dict) -> config_lib.ExperimentConfig:
-    """The paper's config of `task` at one GPU's scale (config.ONE_GPU), the method's own settings, then `overrides`."""
+def method_config(task: str, method: str, seed: int, steps: int, overrides: dict,
+                  env_overrides: dict | None = None) -> config_lib.ExperimentConfig:
+    """The paper's config of `task` at one GPU's scale (config.ONE_GPU), the method's own settings, then `overrides`
+    (and `env_overrides`, typed fields of the task's config: a variant of the task, not the paper's)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; valid: {list(METHODS)}")
     algo, own = METHODS[method]
     return config_lib.experiment_config(task, algo, {**config_lib.ONE_GPU[task], **own, "loop.seed": seed,
-                                                     "loop.total_steps": steps, **overrides})
+                                                     "loop.total_steps": steps, **overrides}, env_overrides)
 
 
 def run_name(method: str, seed: int) -> str:
@@ -76,7 +78,7 @@ def run_dir(out: str, method: str, seed: int) -> str:
 
 
 def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: int, overrides: dict,
-              time_limit_s: float | None, devices: int = 1) -> list[str]:
+              time_limit_s: float | None, devices: int = 1, env_overrides: dict | None = None) -> list[str]:
     """Trains the unfinished groups (one program per algorithm: its methods x seeds vmapped, experiments/sweep.py's
     train_batched; spread over `devices` where their number divides the group) until the time limit; returns the
     names of the runs still unfinished."""
@@ -93,7 +95,7 @@ def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: 
         if left is not None and left <= 0:
             unfinished += names
             continue
-        cfgs = [method_config(task, m, s, steps, overrides) for m, s in members]
+        cfgs = [method_config(task, m, s, steps, overrides, env_overrides) for m, s in members]
         print(f"== {task} {algo}: {len(cfgs)} runs in one program ({', '.join(names)}), {steps} env steps each",
               flush=True)
         spread = devices if len(cfgs) % devices == 0 else 1
@@ -125,6 +127,15 @@ def physics(run_dirs: list[str]) -> str:
     if len(steps) > 1:
         raise ValueError(f"runs {run_dirs} mix physics steps {sorted(steps)}; summarise them apart")
     return steps.pop()
+
+
+def task_variant(run_dirs: list[str]) -> dict:
+    """The task changes (--env-set) the runs trained with, from their config.json; {} for the paper's task."""
+    variants = {json.dumps(sorted(map(tuple, json.load(open(os.path.join(d, "config.json"))).get("env_overrides")
+                                      or ()))) for d in run_dirs}
+    if len(variants) > 1:
+        raise ValueError(f"runs {run_dirs} mix task variants {sorted(variants)}; summarise them apart")
+    return dict(json.loads(variants.pop()))
 
 
 def trained_on(run_dirs: list[str]) -> str | None:
@@ -160,6 +171,7 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
                        "wall_clock_s": sum(progress(d)[1] for d in done) / len(done),
                        "eval_episodes": int(finals[0].get("eval_episodes", 0)), "card": on,
                        "normalize_observations": normalized(done), "physics": physics(done),
+                       **({"env_overrides": v} if (v := task_variant(done)) else {}),
                        "target": TARGET[task], **time_to_target(done, TARGET[task])}
     if per_method:
         c = {m: curves.method_curve(p) for m, p in per_method.items()}
@@ -211,7 +223,8 @@ def markdown(table: dict) -> str:
             hit = r.get("env_steps_to_target")
             reached = "no" if hit is None else f"{hit / 1e6:.2f}M, {r['wall_clock_to_target_s'] / 60:.1f} min"
             obs = "normalised" if r.get("normalize_observations") else "raw"
-            lines.append(f"| {task} | {method} | {obs} | {r.get('physics', '?')} | "
+            variant = ", ".join(f"{k}={v}" for k, v in r.get("env_overrides", {}).items())
+            lines.append(f"| {task}{f' ({variant})' if variant else ''} | {method} | {obs} | {r.get('physics', '?')} | "
                          f"{r['success_mean']:.2f} +- {r['success_std']:.2f} | "
                          f"{r['seeds']} | "
                          f"{r['env_steps'] / 1e6:.2f}M | {r['wall_clock_s'] / 60:.1f} min | "
@@ -230,7 +243,11 @@ def main(task: str, argv=None) -> int:
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop (checkpointed) once this wall-clock is spent; a later call resumes")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides for all runs")
-    p.add_argument("--results", default=RESULTS, help="where reproduction.json and REPRODUCTION.md go")
+    p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a variant of the task for all runs (typed fields of its config, e.g. shaping=1.0)")
+    p.add_argument("--results", default=None,
+                   help=f"where reproduction.json and REPRODUCTION.md go (default {RESULTS}; with --env-set, --out: "
+                        "a variant's table never lands in the paper's)")
     p.add_argument("--devices", type=int, default=1, help="spread each group's runs over this many local devices")
     p.add_argument("--summarize-only", action="store_true")
     p.add_argument("--card", default=None, help="the card the runs trained on, for runs that did not record it")
@@ -250,19 +267,21 @@ def main(task: str, argv=None) -> int:
             raise ValueError(f"--devices must be >= 1, got {args.devices}")
         steps, seeds = int(args.steps), list(range(args.seeds))
         overrides = parse_sets(args.set, "--set")
+        env_overrides = config_lib.typed_env_overrides(task, parse_sets(args.env_set, "--env-set"))
         for m in methods:  # every config is checked before anything trains
-            method_config(task, m, 0, steps, overrides).validate()
+            method_config(task, m, 0, steps, overrides, env_overrides).validate()
     except ValueError as e:
         p.error(str(e))
     from hidio_jax.checkpoint import CheckpointError
 
     try:
         unfinished = [] if args.summarize_only else train_all(task, methods, seeds, args.out, steps, overrides,
-                                                              args.time_limit, args.devices)
+                                                              args.time_limit, args.devices, env_overrides)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    row = summarize(task, methods, seeds, args.out, steps, args.results, args.card)
+    results = args.results or (args.out if env_overrides else RESULTS)
+    row = summarize(task, methods, seeds, args.out, steps, results, args.card)
     for method, r in row.items():
         print(f"{task} {method:20s} success {r['success_mean']:.3f} +- {r['success_std']:.3f} over {r['seeds']} "
               f"seeds at {r['env_steps']} env steps, {r['wall_clock_s']:.0f}s per run")
