@@ -34,6 +34,7 @@ from hidio_jax.sac import update_if
 
 # How often each jitted function was traced; the trace-count test reads it (a run must compile once).
 TRACE_COUNTS: collections.Counter = collections.Counter()
+TASK_PREFIX = "task_"  # a task metric's key in a run's records: task_ball_x, task_reward_distractor, ...
 
 
 @flax.struct.dataclass
@@ -117,8 +118,12 @@ class Trainer:
         carry, record = self.agent.observe(agent_state, carry, env_state.obs, action, nxt)
         done = nxt.done
         made = nxt.info["env_steps"] if "env_steps" in nxt.info else jnp.ones_like(done, jnp.int32)
+        # The task's own terms (env.task_metrics: reward parts, distances, nonfinite flags), summed over envs here
+        # and over steps by the caller, for summarize's per-transition means: what a reward's total hides.
         stats = {"episodes": jnp.sum(done), "return_sum": jnp.sum(done * nxt.info["final_return"]),
                  "success_sum": jnp.sum(done * nxt.info["final_success"]), "env_steps": jnp.sum(made),
+                 "transitions": jnp.asarray(done.size, jnp.float32),
+                 **{f"{TASK_PREFIX}{k}": jnp.sum(v) for k, v in nxt.metrics.items()},
                  **self.agent.step_stats(record)}
         return (nxt, carry), (record, stats)
 
@@ -216,17 +221,22 @@ def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: b
 
 
 def summarize(metrics: dict) -> dict:
-    """Python-side aggregate of one chunk's stacked per-iteration metrics (floats, JSON-ready)."""
+    """Python-side aggregate of one chunk's stacked per-iteration metrics (floats, JSON-ready): episode means of
+    the finished episodes, per-transition means of the task's terms (task_*, every iteration, warm-up included),
+    and the learners' metrics averaged over the iterations that trained."""
     m = jax.device_get(metrics)
     episodes = float(m["episodes"].sum())
     out = {"episodes": episodes, "env_steps_chunk": float(m["env_steps"].sum())}
     if episodes > 0:
         out["train_return"] = float(m["return_sum"].sum() / episodes)
         out["train_success"] = float(m["success_sum"].sum() / episodes)
+    transitions = float(m["transitions"].sum())
     trained = m["trained"] > 0
     for k, v in m.items():
-        if k in ("episodes", "return_sum", "success_sum", "env_steps", "trained"):
+        if k in ("episodes", "return_sum", "success_sum", "env_steps", "trained", "transitions"):
             continue
-        if trained.any():
+        if k.startswith(TASK_PREFIX):
+            out[k] = float(v.sum() / transitions)
+        elif trained.any():
             out[k] = float(v[trained].mean())
     return out

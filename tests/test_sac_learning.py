@@ -9,7 +9,7 @@ import pytest
 
 from hidio_jax import config as config_lib
 from hidio_jax.experiment import build
-from hidio_jax.loop import TRACE_COUNTS
+from hidio_jax.loop import TRACE_COUNTS, summarize
 
 STEPS = 48_000
 OVERRIDES = {
@@ -51,7 +51,7 @@ def test_sac_beats_random_on_dense_reacher_across_seeds_and_compiles_once(experi
 def test_replay_holds_what_the_loop_collected(experiment):
     exp = experiment
     state = exp.trainer.init(jax.random.PRNGKey(7))
-    state, _ = exp.trainer.chunk(state)
+    state, metrics = exp.trainer.chunk(state)
     lp = exp.config.loop
     collected = lp.rollout_length * lp.iterations_per_call
     assert int(state.replay.size) == collected
@@ -63,3 +63,8 @@ def test_replay_holds_what_the_loop_collected(experiment):
     assert np.all(same[~boundary]) and not np.any(same[boundary])
     assert not np.any(data["termination"][:collected])
     assert jnp.all(jnp.isfinite(state.replay.data["obs"]))
+    # The chunk's record holds the task's terms as per-transition means, and they make up the reward it stored.
+    record = summarize(metrics)
+    terms = record["task_reward_goal"] + record["task_reward_action"] - record["task_distance"]  # distance_reward 1
+    assert record["task_distance"] > 0.1 and record["task_nonfinite_physics"] == 0.0
+    assert terms == pytest.approx(float(data["reward"][:collected].mean()), rel=1e-4, abs=1e-5)
