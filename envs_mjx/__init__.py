@@ -1,7 +1,9 @@
 """MJX versions of HIDIO's four sparse-reward tasks: `envs_mjx.make(name, **overrides)`.
 
-Names: reacher, pusher, goal_task (or goaltask), kick_ball (or kickball). Overrides are fields of the task's
-config dataclass (`envs_mjx.config_class(name)`); an unknown name or field raises ValueError listing the valid ones.
+Names: reacher, pusher, goal_task (or goaltask), kick_ball (or kickball): the paper's (`NAMES`); and point_mass,
+not the paper's, the cheapest real MJX task, for tests of the training machinery (`DEV_NAMES`). Overrides are
+fields of the task's config dataclass (`envs_mjx.config_class(name)`); an unknown name or field raises ValueError
+listing the valid ones.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ if _jaxlib_has_cpu_flag() and _CPU_FLAG.split("=")[0] not in os.environ.get("XLA
 from envs_mjx.base import MjxEnv, TaskConfig, replace_config  # noqa: E402
 from envs_mjx.goal_task import GoalTask  # noqa: E402
 from envs_mjx.kick_ball import KickBall  # noqa: E402
+from envs_mjx.point_mass import PointMass  # noqa: E402
 from envs_mjx.pusher import Pusher  # noqa: E402
 from envs_mjx.reacher import Reacher  # noqa: E402
 from envs_mjx.wrappers import ActionRepeatBatchEnv, AutoResetBatchEnv  # noqa: E402
@@ -40,9 +43,11 @@ REGISTRY: dict[str, type[MjxEnv]] = {
     "pusher": Pusher,
     "goal_task": GoalTask,
     "kick_ball": KickBall,
+    "point_mass": PointMass,
 }
 ALIASES = {"goaltask": "goal_task", "kickball": "kick_ball"}
-NAMES = tuple(REGISTRY)
+DEV_NAMES = ("point_mass",)
+NAMES = tuple(n for n in REGISTRY if n not in DEV_NAMES)  # the paper's four
 
 
 def canonical_name(name: str) -> str:
@@ -75,6 +80,6 @@ def _instance(cls: type[MjxEnv], config: TaskConfig) -> MjxEnv:
 
 
 __all__ = [
-    "ActionRepeatBatchEnv", "AutoResetBatchEnv", "MjxEnv", "NAMES", "TaskConfig", "canonical_name", "config_class",
-    "make",
+    "ActionRepeatBatchEnv", "AutoResetBatchEnv", "DEV_NAMES", "MjxEnv", "NAMES", "TaskConfig", "canonical_name",
+    "config_class", "make",
 ]

@@ -316,7 +316,8 @@ def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] |
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; valid: {list(ALGOS)}")
     cfg = ExperimentConfig(env=name, algo=algo)
-    cfg = apply_overrides(cfg, {**PAPER[name], **TUNED[name], **ALGO_DEFAULTS[algo]})
+    # A task that is not the paper's (envs_mjx.DEV_NAMES) has no authors' settings: the configs' defaults.
+    cfg = apply_overrides(cfg, {**PAPER.get(name, {}), **TUNED.get(name, {}), **ALGO_DEFAULTS[algo]})
     cfg = apply_overrides(cfg, overrides or {})
     if env_overrides:
         _check_env_overrides(name, env_overrides)

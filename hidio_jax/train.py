@@ -47,7 +47,7 @@ SCALES = ("paper", "one_gpu")
 
 def _overrides(args, env: str) -> dict:
     """--scale's settings for `env`, then --set, then the named flags (each wins over the one before)."""
-    overrides = dict(config_lib.ONE_GPU[envs_mjx.canonical_name(env)]) if args.scale == "one_gpu" else {}
+    overrides = dict(config_lib.ONE_GPU.get(envs_mjx.canonical_name(env), {})) if args.scale == "one_gpu" else {}
     overrides.update(parse_sets(args.set, "--set"))
     named = {"loop.total_steps": args.steps, "loop.seed": args.seed, "loop.num_envs": args.num_envs,
              "loop.devices": args.devices,
@@ -217,7 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m hidio_jax.train", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default=None,
-                   help=f"one of {list(envs_mjx.NAMES)} (or goaltask, kickball); default kick_ball")
+                   help=f"one of {list(envs_mjx.NAMES)} (or goaltask, kickball), or {list(envs_mjx.DEV_NAMES)} "
+                        "(not the paper's: a cheap task for checking the machinery); default kick_ball")
     p.add_argument("--algo", default=None, help=f"one of {list(config_lib.ALGOS)}; default hidio")
     p.add_argument("--steps", type=float, default=None, help="env steps to train (default: the paper's budget)")
     p.add_argument("--seed", type=int, default=None)

@@ -57,7 +57,7 @@ def replicas_check() -> dict:
     average, not by a check), each its own envs, and the second chunk ran the first one's program."""
     from hidio_jax.experiment import build
 
-    cfg = config_lib.experiment_config("reacher", "sac", {
+    cfg = config_lib.experiment_config("point_mass", "sac", {
         "loop.devices": 4, "loop.num_envs": 8, "loop.rollout_length": 8, "loop.updates_per_iteration": 2,
         "sac.batch_size": 32, "sac.hidden": (32, 32), "loop.warmup_steps": 64, "loop.replay_size": 1024,
         "loop.iterations_per_call": 3})
@@ -80,10 +80,10 @@ def training_check(out: str) -> dict:
                  "hidio.discriminator_hidden": (16,), "hidio.worker_embed": 16, "loop.warmup_steps": 64,
                  "loop.replay_size": 1024, "loop.iterations_per_call": 2, "loop.eval_every": 128,
                  "loop.eval_episodes": 4, "loop.checkpoint_every": 128, "loop.total_steps": 384}
-    straight = config_lib.experiment_config("reacher", "hidio", overrides)
+    straight = config_lib.experiment_config("point_mass", "hidio", overrides)
     train_run(straight, os.path.join(out, "straight"), progress=False, tensorboard=False)
     cut = os.path.join(out, "cut")
-    train_run(config_lib.experiment_config("reacher", "hidio", {**overrides, "loop.total_steps": 128}), cut,
+    train_run(config_lib.experiment_config("point_mass", "hidio", {**overrides, "loop.total_steps": 128}), cut,
               progress=False, tensorboard=False)
     train_run(straight, cut, progress=False, tensorboard=False, resume=True)
 
@@ -113,7 +113,7 @@ def spread_check(out: str) -> dict:
                  "sac.normalize_observations": False}
 
     def configs(total):
-        return [config_lib.experiment_config("reacher", "sac", {**overrides, "loop.seed": s,
+        return [config_lib.experiment_config("point_mass", "sac", {**overrides, "loop.seed": s,
                                                                 "loop.total_steps": total}) for s in range(4)]
 
     names = [f"s{s}" for s in range(4)]

@@ -15,7 +15,7 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FLAGS = ["--env", "reacher", "--algo", "sac", "--devices", "2", "--no-progress",
+FLAGS = ["--env", "point_mass", "--algo", "sac", "--devices", "2", "--no-progress",
          *[a for kv in ("loop.num_envs=8", "loop.rollout_length=8", "loop.updates_per_iteration=2",
                         "sac.batch_size=32", "sac.hidden=16,16", "loop.warmup_steps=64", "loop.replay_size=512",
                         "loop.eval_every=256", "loop.eval_episodes=2", "loop.checkpoint_every=256",
@@ -72,7 +72,7 @@ def late(process_id: int, port: int) -> None:
     total = jax.jit(parallel.shard_map(lambda v: jax.lax.psum(v, parallel.AXIS), mesh, PartitionSpec(parallel.AXIS),
                                        PartitionSpec(parallel.AXIS)))(x)
     try:  # a run that leaves a process out (refused before any env is made)
-        build(config_lib.experiment_config("reacher", "sac", {"loop.devices": 1}))
+        build(config_lib.experiment_config("point_mass", "sac", {"loop.devices": 1}))
         refused = ""
     except ValueError as e:
         refused = str(e)

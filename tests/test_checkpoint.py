@@ -23,7 +23,7 @@ from hidio_jax.experiment import build
 CHUNK = 4 * 5 * 3 * 6  # env steps per jitted call: 4 envs x 5 agent steps x action repeat 3 x 6 iterations
 N = 4  # chunks before the kill; the runs go to 2N
 ARGS = [
-    "--env", "reacher", "--algo", "sac_actrepeat", "--num-envs", "4", "--env-set", "episode_length=15",
+    "--env", "point_mass", "--algo", "sac_actrepeat", "--num-envs", "4", "--env-set", "episode_length=15",
     "--no-progress",
     "--set", "loop.rollout_length=5", "--set", "loop.updates_per_iteration=3", "--set", "sac.batch_size=16",
     "--set", "sac.hidden=16,16", "--set", "loop.warmup_steps=60", "--set", f"loop.log_every={CHUNK}",
@@ -173,7 +173,7 @@ def test_eval_restores_the_policy_alone_and_writes_eval_json(runs, capsys):
     full, _ = runs
     assert eval_checkpoint.main(["--ckpt", str(full), "--episodes", "4"]) == 0
     result = json.loads((full / "eval.json").read_text())
-    assert result["episodes"] == 4 and result["env"] == "reacher" and result["env_steps"] == 2 * N * CHUNK
+    assert result["episodes"] == 4 and result["env"] == "point_mass" and result["env_steps"] == 2 * N * CHUNK
     assert 0.0 <= result["success_ci95"][0] <= result["success_rate"] <= result["success_ci95"][1] <= 1.0
     assert "95% CI" in capsys.readouterr().out
     # The policy alone brings the observation statistics it was trained with.
@@ -207,7 +207,7 @@ def test_bad_paths_and_damaged_or_foreign_checkpoints_are_refused(runs, tmp_path
     ):
         with pytest.raises(ckpt.CheckpointError, match=match):
             ckpt.restore(str(full), template, config_lib.apply_overrides(cfg, change))
-    for other, match in ((dataclasses.replace(cfg, env="pusher"), "env: checkpoint 'reacher', requested 'pusher'"),
+    for other, match in ((dataclasses.replace(cfg, env="pusher"), "env: checkpoint 'point_mass', requested 'pusher'"),
                          (dataclasses.replace(cfg, algo="hidio"), "algo: checkpoint 'sac_actrepeat', requested")):
         with pytest.raises(ckpt.CheckpointError, match=match):
             ckpt.restore(str(full), template, other)
@@ -231,7 +231,7 @@ def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):
     assert train.main(["--resume", str(full), "--set", "loop.num_envs=0"]) == 2
     assert "num_envs" in capsys.readouterr().err
     assert train.main(["--resume", str(full), "--env", "pusher"]) == 2
-    assert "the run is on 'reacher'" in capsys.readouterr().err
+    assert "the run is on 'point_mass'" in capsys.readouterr().err
     assert train.main([*ARGS, "--run", str(full)]) == 2
     assert "holds a run already" in capsys.readouterr().err
 

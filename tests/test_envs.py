@@ -409,3 +409,24 @@ def test_drive_time_constant_reaches_the_physics():
         gain = 1.0 if tau == 0 else 1.0 - np.exp(-env.dt / tau)
         speed = float(np.linalg.norm(np.asarray(s.pipeline_state.qvel[:2])))
         np.testing.assert_allclose(speed, gain * c.wheel_radius * c.max_wheel_speed, rtol=0.05)
+
+
+def test_point_mass_is_a_real_task_that_a_controller_solves():
+    """The machinery tests' cheap task (envs_mjx.DEV_NAMES), not one of the paper's: real MJX physics whose
+    observation (position, velocity, goal) lets a PD controller reach every goal, and standing still does not."""
+    assert "point_mass" in envs_mjx.DEV_NAMES and "point_mass" not in envs_mjx.NAMES
+    env = envs_mjx.make("point_mass")
+    assert (env.observation_size, env.action_size, env.episode_length) == (6, 2, 50)
+    reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+    def final(policy):
+        s = reset(jax.random.split(jax.random.PRNGKey(0), 16))
+        for _ in range(env.episode_length):
+            s = step(s, policy(s.obs))
+        return s
+
+    driven = final(lambda o: jnp.clip(5.0 * (o[:, 4:6] - o[:, 0:2]) - o[:, 2:4], -1.0, 1.0))
+    still = final(lambda o: jnp.zeros((o.shape[0], 2)))
+    assert float(driven.metrics["success"].mean()) == 1.0 and float(driven.metrics["distance"].max()) < 0.02
+    assert float(still.metrics["success"].mean()) <= 1 / 16 and float(still.metrics["distance"].mean()) > 0.3
+    np.testing.assert_array_equal(np.asarray(still.obs[:, :4]), 0.0)  # nothing moves it but its motors

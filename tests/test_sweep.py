@@ -33,7 +33,7 @@ ALONE = [COMBOS[0], pytest.param(COMBOS[1], marks=pytest.mark.slow)]
 
 
 def _cfgs():
-    return [config_lib.experiment_config("reacher", "hidio", {
+    return [config_lib.experiment_config("point_mass", "hidio", {
             **TINY, "loop.total_steps": STEPS, "hidio.feature": f, "hidio.option_length": k,
             "hidio.shortsighted": s, "loop.seed": seed, "hidio.pretrain_steps": pre}) for f, k, s, seed, pre in COMBOS]
 
@@ -74,7 +74,7 @@ def test_the_sweep_compiles_once_and_writes_its_files(swept):
 def test_a_swept_run_equals_the_run_trained_alone(swept, combo, tmp_path):
     out, _ = swept
     f, k, s, seed, _ = combo
-    cfg = config_lib.experiment_config("reacher", "hidio", {
+    cfg = config_lib.experiment_config("point_mass", "hidio", {
         **TINY, "loop.total_steps": STEPS, "hidio.feature": f, "hidio.option_length": k, "hidio.shortsighted": s,
         "loop.seed": seed})
     train_run(cfg, str(tmp_path), progress=False, tensorboard=False)

@@ -60,11 +60,11 @@ def test_config_round_trips_through_json():
 
 def test_action_repeat_holds_sums_and_stops_at_the_episode_end():
     # Episode of 10 env steps, repeat 3: agent steps make 3, 3, 3, then 1 env step, which ends the episode.
-    env = envs_mjx.make("reacher", episode_length=10)
+    env = envs_mjx.make("point_mass", episode_length=10)
     benv = envs_mjx.ActionRepeatBatchEnv(envs_mjx.AutoResetBatchEnv(env, 2), 3)
     step = jax.jit(benv.step)
     state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
-    action = jnp.full((2, 7), 0.5)
+    action = jnp.full((2, 2), 0.5)
     rewards = []
     for _ in range(4):
         state = step(state, action)
@@ -75,10 +75,10 @@ def test_action_repeat_holds_sums_and_stops_at_the_episode_end():
     np.testing.assert_array_equal(np.asarray(state.info["truncation"]), [1, 1])
     np.testing.assert_array_equal(np.asarray(state.info["final_length"]), [10, 10])
     np.testing.assert_allclose(np.sum(rewards, axis=0), np.asarray(state.info["final_return"]), rtol=1e-5)
-    # The returned observation is the next episode's reset one (reacher starts at rest, joints at 0); the
+    # The returned observation is the next episode's reset one (the mass starts at rest at the origin); the
     # true last observation is kept for bootstrapping.
-    np.testing.assert_array_equal(np.asarray(state.obs)[:, :7], 0.0)
-    assert np.all(np.abs(np.asarray(state.info["final_obs"])[:, :7]) > 0)
+    np.testing.assert_array_equal(np.asarray(state.obs)[:, :4], 0.0)
+    assert np.all(np.abs(np.asarray(state.info["final_obs"])[:, :4]) > 0)
 
 
 def test_train_cli_bad_value_exits_2_with_message(capsys):
