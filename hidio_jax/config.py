@@ -317,7 +317,8 @@ def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] |
         raise ValueError(f"unknown algo {algo!r}; valid: {list(ALGOS)}")
     cfg = ExperimentConfig(env=name, algo=algo)
     # A task that is not the paper's (envs_mjx.DEV_NAMES) has no authors' settings: the configs' defaults.
-    cfg = apply_overrides(cfg, {**PAPER.get(name, {}), **TUNED.get(name, {}), **ALGO_DEFAULTS[algo]})
+    own = {} if name in envs_mjx.DEV_NAMES else {**PAPER[name], **TUNED[name]}
+    cfg = apply_overrides(cfg, {**own, **ALGO_DEFAULTS[algo]})
     cfg = apply_overrides(cfg, overrides or {})
     if env_overrides:
         _check_env_overrides(name, env_overrides)

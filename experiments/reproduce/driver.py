@@ -131,8 +131,9 @@ def physics(run_dirs: list[str]) -> str:
 
 def task_variant(run_dirs: list[str]) -> dict:
     """The task changes (--env-set) the runs trained with, from their config.json; {} for the paper's task."""
-    variants = {json.dumps(sorted(map(tuple, json.load(open(os.path.join(d, "config.json"))).get("env_overrides")
-                                      or ()))) for d in run_dirs}
+    # config.json holds them as sorted [name, value] pairs (ExperimentConfig.env_overrides): as JSON, comparable
+    variants = {json.dumps(json.load(open(os.path.join(d, "config.json"))).get("env_overrides") or [])
+                for d in run_dirs}
     if len(variants) > 1:
         raise ValueError(f"runs {run_dirs} mix task variants {sorted(variants)}; summarise them apart")
     return dict(json.loads(variants.pop()))
