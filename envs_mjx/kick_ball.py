@@ -63,7 +63,9 @@ class KickBallConfig(DiffDriveConfig):
 class KickBall(DiffDriveTask):
     xml_name = "kick_ball.xml"
     config_cls = KickBallConfig
-    task_metrics = ("reward_goal", "reward_action", "reward_distractor", "ball_x")
+    # ball_out: the ball is past x = arena_half, on the side with no wall, where nothing sends it back; the floor
+    # has no rolling resistance, so a kicked ball rolls on (a random policy loses it in about 1 episode in 5).
+    task_metrics = ("reward_goal", "reward_action", "reward_distractor", "ball_x", "ball_speed", "ball_out")
     distractor_bodies = tuple(f"distractor{i}" for i in range(3))
     _obs_size = 30
 
@@ -133,7 +135,9 @@ class KickBall(DiffDriveTask):
         ball = self.ball_pos(data)
         success = (ball[0] < c.gate_x) & (jnp.abs(ball[1]) < c.gate_half_width)
         goal_term = success.astype(jnp.float32)
-        terms = {"reward_goal": goal_term, **self.penalties(data, action), "ball_x": ball[0]}
+        terms = {"reward_goal": goal_term, **self.penalties(data, action), "ball_x": ball[0],
+                 "ball_speed": jnp.linalg.norm(data.qvel[3:5]),
+                 "ball_out": (ball[0] > c.arena_half).astype(jnp.float32)}
         reward = goal_term + terms["reward_action"] + terms["reward_distractor"]
         if c.shaping:  # a Python branch on the config: the sparse task's program is unchanged
             terms["reward_shaping"] = c.shaping * (self.potential(data) - self.potential(state.pipeline_state))

@@ -3,7 +3,8 @@
 from), and of the scripted controller (envs_mjx/scripted.py, which reads the physics state), over fresh episodes,
 scored as the evaluation scores a policy (hidio_jax/evaluate.py: each slot's first episode, the task's success on
 the step it ended). Where a learned policy sits between them says more than its rate alone; a high random rate
-would mean a task is easier than it looks.
+would mean a task is easier than it looks. Each policy's record also holds the task's own terms (env.metrics, as
+training logs them: KickBall's ball_x, ball_out, ...) averaged over those episodes' steps and on their last step.
 
     python -m experiments.task_floors [--tasks goal_task,kick_ball] [--policies random,reverse] [--episodes 512]
         [--env-set max_wheel_speed=15 --out task_floors_slow.json]
@@ -47,15 +48,27 @@ def score(name: str, policy: str, episodes: int, key: jax.Array, env_overrides: 
             return jnp.full((episodes, env.action_size), 0.0 if policy == "zero" else -1.0, jnp.float32), carry
         return jax.vmap(lambda st: scripted(env, st))(s), carry
 
-    def run(key):
-        return first_episodes(benv, act, lambda carry, *_: carry, None, key, env.episode_length)
+    # The task's own terms (env.metrics: KickBall's ball_x, ball_out, ...) over each slot's first episode: their
+    # sum over its steps and their value on its last, the first a per-transition mean as training logs it.
+    def follow(carry, s, action, nxt):
+        live, sums, last = carry
+        sums = {k: sums[k] + jnp.where(live, v, 0.0) for k, v in nxt.metrics.items()}
+        last = {k: jnp.where(live, v, last[k]) for k, v in nxt.metrics.items()}
+        return live & (nxt.done == 0), sums, last
 
-    seen, succ, length, ret = jax.device_get(jax.jit(run)(key))
+    def run(key):
+        zeros = {k: jnp.zeros(episodes, jnp.float32) for k in ("success", "nonfinite_action", "nonfinite_physics",
+                                                                *env.task_metrics)}
+        return first_episodes(benv, act, follow, (jnp.ones(episodes, bool), zeros, zeros), key, env.episode_length)
+
+    seen, succ, length, ret, (_, sums, last) = jax.device_get(jax.jit(run)(key))
     n_success = float(succ.sum())
     return {"episodes": episodes, "finished": float(seen.mean()), "success_rate": n_success / episodes,
             "success_ci": list(binomial_ci(n_success, episodes)), "return_mean": float(ret.mean()),
             "episode_length_mean": float(length.mean()),
-            "steps_to_success_mean": float(length[succ > 0].mean()) if n_success else None}
+            "steps_to_success_mean": float(length[succ > 0].mean()) if n_success else None,
+            "metrics_step_mean": {k: float(v.sum() / length.sum()) for k, v in sums.items()},
+            "metrics_final_mean": {k: float(v.mean()) for k, v in last.items()}}
 
 
 def main(argv=None):
@@ -100,6 +113,12 @@ def main(argv=None):
             steps = "-" if r["steps_to_success_mean"] is None else f"{r['steps_to_success_mean']:.1f}"
             print(f"{task:10s} {policy:9s} {r['success_rate']:8.3f} {f'{lo:.3f}-{hi:.3f}':>15s} "
                   f"{r['return_mean']:8.2f} {r['episode_length_mean']:7.1f} {steps:>17s}")
+    print("\nThe task's terms over those episodes: mean per step / mean on the last step")
+    for task, rows in out["results"].items():
+        for policy, r in rows.items():
+            terms = [f"{k} {v:.3g}/{r['metrics_final_mean'][k]:.3g}" for k, v in r["metrics_step_mean"].items()
+                     if k not in ("success", "nonfinite_action")]
+            print(f"{task:10s} {policy:9s} " + ", ".join(terms))
 
 
 if __name__ == "__main__":

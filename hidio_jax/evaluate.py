@@ -32,7 +32,7 @@ def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat
         def observe(carry, s, action, nxt):
             return agent.observe(agent_state, carry, s.obs, action, nxt)[0]
 
-        seen, succ, length, ret = first_episodes(benv, act, observe, agent.init_carry(num_episodes), key, steps)
+        seen, succ, length, ret, _ = first_episodes(benv, act, observe, agent.init_carry(num_episodes), key, steps)
         return {"success_rate": jnp.mean(succ), "return_mean": jnp.mean(ret), "return_std": jnp.std(ret),
                 "episode_length": jnp.mean(length), "finished": jnp.mean(seen.astype(jnp.float32)),
                 "success": succ, "returns": ret}
@@ -41,9 +41,9 @@ def make_evaluator(env: envs_mjx.MjxEnv, agent, num_episodes: int, action_repeat
 
 
 def first_episodes(benv, act, observe, carry, key: jax.Array, steps: int):
-    """(finished, success, length, return) of the first episode of each slot of `benv` over `steps` steps.
-    `act(state, carry, key) -> (action, carry)` picks the actions, `observe(carry, state, action, next) -> carry`
-    follows them; success is `final_success` on the step the slot's first episode ended."""
+    """(finished, success, length, return) of the first episode of each slot of `benv` over `steps` steps, and the
+    last carry. `act(state, carry, key) -> (action, carry)` picks the actions, `observe(carry, state, action, next)
+    -> carry` follows them; success is `final_success` on the step the slot's first episode ended."""
     k_reset, k_act = jax.random.split(key)
     state = benv.reset(k_reset)
     zeros = jnp.zeros(benv.num_envs, jnp.float32)
@@ -60,8 +60,8 @@ def first_episodes(benv, act, observe, carry, key: jax.Array, steps: int):
         return (nxt, carry, seen | first, ret, succ, length), None
 
     init = (state, carry, jnp.zeros(benv.num_envs, bool), zeros, zeros, zeros)
-    (_, _, seen, ret, succ, length), _ = jax.lax.scan(body, init, jax.random.split(k_act, steps))
-    return seen, succ, length, ret
+    (_, carry, seen, ret, succ, length), _ = jax.lax.scan(body, init, jax.random.split(k_act, steps))
+    return seen, succ, length, ret, carry
 
 
 def eval_key(seed: int, env_steps: int) -> jax.Array:

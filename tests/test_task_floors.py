@@ -12,6 +12,10 @@ def test_a_robot_that_stands_still_never_reaches_the_goal():
     r = task_floors.score("goal_task", "zero", 4, jax.random.PRNGKey(0))
     assert r["finished"] == 1.0 and r["success_rate"] == 0.0
     assert r["episode_length_mean"] == 100.0 and r["steps_to_success_mean"] is None
+    # The task's terms follow those episodes: standing still, the distance to the goal is the same on every step.
+    step, last = r["metrics_step_mean"], r["metrics_final_mean"]
+    assert step["distance"] >= 0.5 and abs(step["distance"] - last["distance"]) < 1e-4 * step["distance"]
+    assert step["nonfinite_physics"] == 0.0 and last["success"] == 0.0
 
 
 def test_unknown_policy_is_refused():
