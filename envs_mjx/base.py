@@ -126,7 +126,7 @@ class MjxEnv(Env):
     def __init__(self, config: TaskConfig | None = None):
         self.config = config if config is not None else self.config_cls()
         self.config.validate()
-        self.mj_model = load_model(self.xml_name, self.config)
+        self.mj_model = self.build_model(self.config)
         # On this process's own first device: with several processes (jax.distributed) the default, device 0 of
         # the cluster, may be another host's.
         device = jax.local_devices()[0]
@@ -139,6 +139,11 @@ class MjxEnv(Env):
         # in the same time.
         self._jit_reset = jax.jit(self._reset)
         self._jit_step = jax.jit(self._step)
+
+    def build_model(self, config: TaskConfig) -> mujoco.MjModel:
+        """The C model this task runs under `config`: its MJCF with the physics settings applied; a task may edit
+        it further from its own fields. The physics checks build their C references through here."""
+        return load_model(self.xml_name, config)
 
     # --- brax contract -------------------------------------------------------------------------------------
     @property

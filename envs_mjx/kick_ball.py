@@ -10,6 +10,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import mujoco
 from brax.envs.base import State
 
 from envs_mjx.diff_drive import DiffDriveConfig, DiffDriveTask, place_objects, polar_sampler, rotate_to_body
@@ -48,6 +49,12 @@ class KickBallConfig(DiffDriveConfig):
     # 0 (the default): ENVS.md's sparse task. A diagnostic, not the paper's task: does our HIDIO learn KickBall
     # when the reward says which way to go? Success and its metric are unchanged.
     shaping: float = 0.0
+    # Viscous drag on the ball's motion in the plane, N s/m (the x and y dofs of its free joint). 0 (the default):
+    # ENVS.md's ball, whose floor contact has sliding friction only, so once kicked it rolls on at the same speed
+    # and leaves by the side with no wall in 1 random episode in 5 (README, KickBall). Rolling, the ball moves
+    # as m + I / r^2 = 0.21 kg: 0.21 stops it with a 1 s time constant. A departure, for finding out why KickBall
+    # falls short; a value, not a branch, so the physics program is the same.
+    ball_damping: float = 0.0
 
     def validate(self) -> None:
         super().validate()
@@ -58,6 +65,9 @@ class KickBallConfig(DiffDriveConfig):
             raise ValueError(f"unknown observation {self.observation!r}; valid: {list(OBSERVATIONS)}")
         if not (math.isfinite(self.shaping) and self.shaping >= 0):
             raise ValueError(f"shaping must be a finite weight >= 0 (0: the sparse task), got {self.shaping}")
+        if not (math.isfinite(self.ball_damping) and self.ball_damping >= 0):
+            raise ValueError(f"ball_damping must be a finite drag >= 0 in N s/m (0: ENVS.md's ball), "
+                             f"got {self.ball_damping}")
 
 
 class KickBall(DiffDriveTask):
@@ -75,6 +85,12 @@ class KickBall(DiffDriveTask):
             self.task_metrics = (*type(self).task_metrics, "reward_shaping")
         self._ball_body = self.body_id("ball")
         self._gate_body = self.body_id("gate")
+
+    def build_model(self, config: KickBallConfig) -> mujoco.MjModel:
+        model = super().build_model(config)
+        dof = model.jnt_dofadr[model.joint("ball").id]  # a free joint's dofs: x, y, z, then the rotation
+        model.dof_damping[dof:dof + 2] = config.ball_damping
+        return model
 
     def _reset_task(self, rng):
         c = self.config

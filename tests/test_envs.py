@@ -202,7 +202,7 @@ def test_the_base_servos_follow_the_commanded_twist(name):
 def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
     """Slot 0 of the shared rollout replayed in C MuJoCo under ORIGINAL_PHYSICS: the drift stays small over the
     first 10 control steps (the full-episode figures are in BENCHMARKS.md, from experiments/bench)."""
-    from envs_mjx.base import load_model, replace_config
+    from envs_mjx.base import replace_config
     from experiments.bench.physics_agreement import c_rollout, quantities
 
     env = envs_mjx.make(name)
@@ -213,7 +213,7 @@ def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
     data0 = jax.tree_util.tree_map(lambda x: x[0], s0.pipeline_state)
     orig = replace_config(env.config, env.ORIGINAL_PHYSICS)
     ctrls = np.stack([np.asarray(env._ctrl(jnp.asarray(a))) for a in acts[:10, 0]])
-    q_ref = c_rollout(load_model(env.xml_name, orig), orig.n_substeps, data0, ctrls)
+    q_ref = c_rollout(env.build_model(orig), orig.n_substeps, data0, ctrls)
     ours, ref = quantities(name, np.asarray(traj["qpos"])[:10, 0]), quantities(name, q_ref)
     # Guards against regressions, set above the drift measured on 2026-12-12 (BENCHMARKS.md): the reacher's
     # original integrator is RK4 and the fast one Euler, which alone gives about 0.16-0.18 rad over 10 steps
@@ -255,12 +255,11 @@ def test_robot_does_not_drive_through_a_distractor(name):
 
     import mujoco
 
-    from envs_mjx.base import load_model
     from experiments.bench.physics_agreement import c_rollout
     from experiments.bench.wall_check import DISTRACTOR_CASES, DISTRACTOR_RADIUS, chassis_distance, distractor_placement
 
     env = envs_mjx.make(name)
-    model = load_model(env.xml_name, env.config)
+    model = env.build_model(env.config)
     rest = mujoco.MjData(model)
     first = env.mocap_id(env.distractor_bodies[0])
     starts = np.array([c[1] for c in DISTRACTOR_CASES], np.float32)
@@ -338,6 +337,31 @@ def test_mjx_finds_the_gate_contacts_c_mujoco_finds():
         # every point C found, MJX found
         assert all(min(np.linalg.norm((q - p) - np.dot(q - p, rn) * rn) for _, p, _ in ours) < 1e-3
                    for _, q, rn in ref), case
+
+
+def test_ball_damping_stops_a_rolling_ball_and_none_lets_it_roll_on():
+    """A ball rolling at 2 m/s, far from everything, for 1 s of the task's physics (C MuJoCo on the model the env
+    runs, no jit): the default keeps its speed (sliding friction only), KickBall's ball_damping=0.21 N s/m slows it
+    as m_eff dv/dt = -b v with m_eff = m + I / r^2 = 0.21 kg, to 2 / e."""
+    import mujoco
+
+    from envs_mjx.kick_ball import BALL_RADIUS
+
+    speeds = {}
+    for b in (0.0, 0.21):
+        env = envs_mjx.make("kick_ball", ball_damping=b)
+        m = env.mj_model
+        assert np.allclose(np.asarray(env.mjx_model.dof_damping)[3:5], b)  # the MJX model the env steps
+        d = mujoco.MjData(m)
+        d.qpos[3:6] = (1.0, -3.5, BALL_RADIUS)
+        d.qvel[3], d.qvel[7] = 2.0, 2.0 / BALL_RADIUS  # x, and the spin about y that rolls it along x
+        for _ in range(int(round(1.0 / m.opt.timestep))):
+            mujoco.mj_step(m, d)
+        speeds[b] = float(np.linalg.norm(d.qvel[3:5]))
+    assert abs(speeds[0.0] - 2.0) < 0.02, speeds
+    assert abs(speeds[0.21] - 2.0 / np.e) < 0.05, speeds
+    with pytest.raises(ValueError, match=r"ball_damping must be a finite drag >= 0 .* got -1"):
+        envs_mjx.make("kick_ball", ball_damping=-1.0)
 
 
 def test_the_fixed_loop_gives_mjx_own_physics():

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 import envs_mjx
-from envs_mjx.base import load_model, replace_config
+from envs_mjx.base import replace_config
 from envs_mjx.diff_drive import rotate_to_body, wheel_twist
 from experiments.bench.common import device_name, stamp, write_json
 from experiments.bench.wall_check import STEP_VARIANTS
@@ -72,7 +72,7 @@ def servo_tracking(name: str, v: float = 1.0, omega: float = 1.0, seconds: float
     rest at the origin with everything else out of reach: forward speed and yaw rate relative to the command, and
     the lateral (sideways) speed in the body frame, averaged over the second half of the hold."""
     env = envs_mjx.make(name, **overrides)
-    model = load_model(env.xml_name, env.config)
+    model = env.build_model(env.config)
     data0 = mujoco.MjData(model)
     data0.mocap_pos[:, :2] += 100.0
     if model.nq > 3:
@@ -112,8 +112,8 @@ def window_max(err: np.ndarray, n: int) -> float:
 def agreement(name: str, steps: int = 100, episodes: int = 8, seed: int = 0) -> dict:
     env = envs_mjx.make(name)
     orig_cfg = replace_config(env.config, env.ORIGINAL_PHYSICS)
-    orig_model = load_model(env.xml_name, orig_cfg)
-    fast_model = load_model(env.xml_name, env.config)
+    orig_model = env.build_model(orig_cfg)
+    fast_model = env.build_model(env.config)
     held = np.repeat(
         np.asarray(jax.random.uniform(jax.random.PRNGKey(seed), (episodes, steps // HOLD + 1, env.action_size),
                                       minval=-1, maxval=1)), HOLD, axis=1)[:, :steps]
