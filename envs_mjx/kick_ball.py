@@ -52,8 +52,9 @@ class KickBallConfig(DiffDriveConfig):
     # Viscous drag on the ball's motion in the plane, N s/m (the x and y dofs of its free joint). 0 (the default):
     # ENVS.md's ball, whose floor contact has sliding friction only, so once kicked it rolls on at the same speed
     # and leaves by the side with no wall in 1 random episode in 5 (README, KickBall). Rolling, the ball moves
-    # as m + I / r^2 = 0.21 kg: 0.21 stops it with a 1 s time constant. A departure, for finding out why KickBall
-    # falls short; a value, not a branch, so the physics program is the same.
+    # as m + I / r^2 = 0.21 kg: 0.21 stops it with a 1 s time constant (random actions' goals: 2.7% -> 0.6%, the
+    # scripted controller's 69% -> 79%). A departure, for finding out why KickBall falls short; a value, not a
+    # branch, so the physics program is the same.
     ball_damping: float = 0.0
 
     def validate(self) -> None:
