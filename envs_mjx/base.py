@@ -145,6 +145,11 @@ class MjxEnv(Env):
         it further from its own fields. The physics checks build their C references through here."""
         return load_model(self.xml_name, config)
 
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        """The keys of a state's metrics: every task's three, then the task's own."""
+        return ("success", "nonfinite_action", "nonfinite_physics", *self.task_metrics)
+
     # --- brax contract -------------------------------------------------------------------------------------
     @property
     def observation_size(self) -> int:
@@ -186,7 +191,7 @@ class MjxEnv(Env):
             data = mjx.forward(self.mjx_model, data)
         obs = self._observe(data, info)
         zero = jnp.zeros((), jnp.float32)
-        metrics = {name: zero for name in ("success", "nonfinite_action", "nonfinite_physics", *self.task_metrics)}
+        metrics = {name: zero for name in self.metric_names}
         return State(data, obs, zero, zero, metrics, info)
 
     def _step(self, state: State, action: jax.Array) -> State:

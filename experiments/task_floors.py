@@ -57,8 +57,7 @@ def score(name: str, policy: str, episodes: int, key: jax.Array, env_overrides: 
         return live & (nxt.done == 0), sums, last
 
     def run(key):
-        zeros = {k: jnp.zeros(episodes, jnp.float32) for k in ("success", "nonfinite_action", "nonfinite_physics",
-                                                                *env.task_metrics)}
+        zeros = {k: jnp.zeros(episodes, jnp.float32) for k in env.metric_names}
         return first_episodes(benv, act, follow, (jnp.ones(episodes, bool), zeros, zeros), key, env.episode_length)
 
     seen, succ, length, ret, (_, sums, last) = jax.device_get(jax.jit(run)(key))
