@@ -51,8 +51,9 @@ def plot(curves: dict[str, dict], path: str, title: str) -> None:
             m, s = np.asarray(c[key]["mean"]), np.asarray(c[key]["std"])
             ax.plot(x, m, marker="o", ms=3, color=f"C{i}", label=f"{label} ({c['seeds']} seed{'s' * (c['seeds'] > 1)})")
             ax.fill_between(x, m - s, m + s, color=f"C{i}", alpha=0.2)
-    axes[0].set(xlabel="env steps (M)", ylabel="success rate (deterministic eval)", ylim=(-0.02, 1.02), title=title)
-    axes[1].set(xlabel="env steps (M)", ylabel="episode return", title=title)
+    axes[0].set(xlabel="env steps (M)", ylabel="success rate (deterministic eval)", ylim=(-0.02, 1.02))
+    axes[1].set(xlabel="env steps (M)", ylabel="episode return")
+    fig.suptitle(title)  # once for both panels: a variant's name is too long to repeat over each
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)

@@ -136,7 +136,10 @@ def test_a_task_variant_is_trained_as_asked_and_its_table_kept_out_of_the_papers
         f.write(json.dumps({"env_steps": 100, "eval_success_rate": 0.25, "eval_return_mean": 0.0, "eval_episodes": 4,
                             "wall_s": 3.0, "total_wall_s": 3.0}) + "\n")
     args = ["--methods", "sac", "--seeds", "1", "--steps", "100", "--out", str(out), "--summarize-only"]
+    titles = []
+    monkeypatch.setattr(driver.curves, "plot", lambda c, path, title: titles.append(title))
     assert driver.main("kick_ball", [*args, "--env-set", "shaping=1.0"]) == 0
+    assert titles == ["kick_ball (shaping=1.0): mean and std over seeds"]
     assert not paper.exists()
     row = json.load(open(out / "reproduction.json"))["kick_ball"]["sac"]
     assert row["env_overrides"] == {"shaping": 1.0} and row["success_mean"] == 0.25

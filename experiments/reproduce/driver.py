@@ -139,6 +139,12 @@ def task_variant(run_dirs: list[str]) -> dict:
     return dict(json.loads(variants.pop()))
 
 
+def task_label(task: str, env_overrides: dict) -> str:
+    """The task's name as tables and plots show it: a variant names its changes, so it never reads as the paper's."""
+    variant = ", ".join(f"{k}={v}" for k, v in env_overrides.items())
+    return f"{task} ({variant})" if variant else task
+
+
 def trained_on(run_dirs: list[str]) -> str | None:
     """The device the runs' group trained on, from their config.json (experiments/sweep.py writes it)."""
     for d in run_dirs:
@@ -176,7 +182,8 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
                        "target": TARGET[task], **time_to_target(done, TARGET[task])}
     if per_method:
         c = {m: curves.method_curve(p) for m, p in per_method.items()}
-        curves.plot(c, os.path.join(out, "curves.png"), f"{task}: mean and std over seeds")
+        label = task_label(task, task_variant([os.path.dirname(p) for ps in per_method.values() for p in ps]))
+        curves.plot(c, os.path.join(out, "curves.png"), f"{label}: mean and std over seeds")
         write_json_atomic(os.path.join(out, "curves.json"), c)
     path = os.path.join(results_dir, "reproduction.json")
     table = json.load(open(path)) if os.path.isfile(path) else {}
@@ -224,8 +231,8 @@ def markdown(table: dict) -> str:
             hit = r.get("env_steps_to_target")
             reached = "no" if hit is None else f"{hit / 1e6:.2f}M, {r['wall_clock_to_target_s'] / 60:.1f} min"
             obs = "normalised" if r.get("normalize_observations") else "raw"
-            variant = ", ".join(f"{k}={v}" for k, v in r.get("env_overrides", {}).items())
-            lines.append(f"| {task}{f' ({variant})' if variant else ''} | {method} | {obs} | {r.get('physics', '?')} | "
+            label = task_label(task, r.get("env_overrides", {}))
+            lines.append(f"| {label} | {method} | {obs} | {r.get('physics', '?')} | "
                          f"{r['success_mean']:.2f} +- {r['success_std']:.2f} | "
                          f"{r['seeds']} | "
                          f"{r['env_steps'] / 1e6:.2f}M | {r['wall_clock_s'] / 60:.1f} min | "
