@@ -76,11 +76,12 @@ class Checkpointer:
         """Blocks until written: the next chunk donates (overwrites) the arrays being saved. extra_meta: e.g. the
         configs of runs batched into one state ("runs")."""
         ocp = _ocp()
-        items = {"state": ocp.args.StandardSave(_flat(state.replace(replay=None))),
+        body = _flat(state.replace(replay=None))
+        items = {"state": ocp.args.StandardSave(body),
                  "policy": ocp.args.StandardSave(_flat(policy)),
                  "meta": ocp.args.JsonSave({"config": cfg.to_dict(), "config_hash": cfg.hash(), "versions": versions(),
                                             "env_steps": int(step), "with_replay": bool(with_replay),
-                                            **(extra_meta or {})})}
+                                            "state_leaves": sorted(body), **(extra_meta or {})})}
         if with_replay:
             items["replay"] = ocp.args.StandardSave(_flat(state.replay))
         self.manager.save(int(step), args=ocp.args.Composite(**items))
@@ -215,6 +216,7 @@ def restore(path: str, template, cfg: config_lib.ExperimentConfig, runs: list[di
                                       f"(saved {was!r}, asked {now!r})")
     ocp = _ocp()
     body = template.replace(replay=None)
+    check_layout(meta, _flat(body))
     items = {"state": ocp.args.StandardRestore(_abstract(body))}
     if meta["with_replay"]:
         items["replay"] = ocp.args.StandardRestore(_abstract(template.replay))
@@ -223,9 +225,31 @@ def restore(path: str, template, cfg: config_lib.ExperimentConfig, runs: list[di
             out = mngr.restore(meta["step"], args=ocp.args.Composite(**items))
     except Exception as e:
         raise CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} could not be restored "
-                              f"({type(e).__name__}: {e})") from None
+                              f"({type(e).__name__}: {_clip(str(e))})") from None
     replay = _unflat(template.replay, out["replay"]) if meta["with_replay"] else template.replay
     return _unflat(body, out["state"]).replace(replay=replay), meta
+
+
+def _clip(text: str, limit: int = 600) -> str:
+    """orbax's structure errors list every key of the tree (hundreds here): their first lines say what is wrong."""
+    return text if len(text) <= limit else text[:limit] + f" ... ({len(text) - limit} more characters)"
+
+
+def check_layout(meta: dict, flat_template: dict) -> None:
+    """Refuse, before reading any array, a checkpoint whose training state has other leaves than this code's (a
+    save from before a field was added, e.g. a task metric), naming a few of them. Saves since 2026-12-21 list
+    their leaves; for an older one, orbax's own structure check (restore) is what refuses it."""
+    saved = meta.get("state_leaves")
+    if saved is None:
+        return
+    missing, extra = sorted(set(flat_template) - set(saved)), sorted(set(saved) - set(flat_template))
+    if missing or extra:
+        show = lambda keys: ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")  # noqa: E731
+        raise CheckpointError(
+            f"checkpoint {meta['dir']}/{meta['step']} holds a training state laid out by other code: "
+            + "; ".join(part for part in (missing and f"this code has {show(missing)}, which it lacks",
+                                          extra and f"it has {show(extra)}, which this code lacks") if part)
+            + ". Resume it with the code that wrote it; its policy still evaluates (hidio_jax.eval_checkpoint)")
 
 
 def restore_policy(path: str, template, run: int | None = None):

@@ -222,6 +222,32 @@ def test_bad_paths_and_damaged_or_foreign_checkpoints_are_refused(runs, tmp_path
     assert "neither a run directory" in capsys.readouterr().err
 
 
+def test_a_state_laid_out_by_other_code_is_refused_naming_its_leaves(runs, monkeypatch):
+    """A save from before a task metric was added (KickBall's ball_out, 2026-12-21) has fewer leaves than this
+    code's state: refused, naming them, before any array is read, and the run dir is left as it was."""
+    full, _ = runs
+    _template.run = full
+    _, template, cfg = _template()
+    metrics = template.env_state.metrics
+    newer = template.replace(env_state=template.env_state.replace(metrics={**metrics, "ball_out": metrics["success"]}))
+    older = template.replace(env_state=template.env_state.replace(
+        metrics={k: v for k, v in metrics.items() if k != "nonfinite_action"}))
+    before = sorted(os.listdir(full / "checkpoints"))
+    with pytest.raises(ckpt.CheckpointError, match=r"this code has \.env_state\.metrics\['ball_out'\], which it lacks"
+                       r"\. Resume it with the code that wrote it"):
+        ckpt.restore(str(full), newer, cfg)
+    lacks = r"it has \.env_state\.metrics\['nonfinite_action'\], which this code lacks"
+    with pytest.raises(ckpt.CheckpointError, match=lacks):
+        ckpt.restore(str(full), older, cfg)
+    assert sorted(os.listdir(full / "checkpoints")) == before
+    # A save from before the leaves were listed: orbax's structure check refuses it, its message cut short.
+    read = ckpt.read_meta
+    monkeypatch.setattr(ckpt, "read_meta", lambda path: {k: v for k, v in read(path).items() if k != "state_leaves"})
+    with pytest.raises(ckpt.CheckpointError, match=r"(?s)could not be restored \(ValueError: .*ball_out") as e:
+        ckpt.restore(str(full), newer, cfg)
+    assert len(str(e.value)) < 1000
+
+
 def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):
     from hidio_jax import train
 
