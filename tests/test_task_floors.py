@@ -18,6 +18,17 @@ def test_a_robot_that_stands_still_never_reaches_the_goal():
     assert step["nonfinite_physics"] == 0.0 and last["success"] == 0.0
 
 
+def test_the_terms_stop_at_each_slots_first_episode_end():
+    # The scripted controller ends most GoalTask episodes early, on the goal, and the slot's next episode starts
+    # at once: a term summed past that end would count the next episode's steps. The success term is 1 on the
+    # goal step alone, so over the first episodes it sums to the successes and is their rate on the last step.
+    r = task_floors.score("goal_task", "scripted", 8, jax.random.PRNGKey(1))
+    n = r["success_rate"] * r["episodes"]
+    assert n >= 4 and r["episode_length_mean"] < 100.0  # episodes did end early
+    assert r["metrics_final_mean"]["success"] == r["success_rate"]
+    assert abs(r["metrics_step_mean"]["success"] * r["episode_length_mean"] * r["episodes"] - n) < 1e-3
+
+
 def test_unknown_policy_is_refused():
     valid = r"\['random', 'zero', 'scripted', 'reverse'\]"
     with pytest.raises(ValueError, match=r"unknown policy 'greedy'; valid: " + valid):
