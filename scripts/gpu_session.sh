@@ -6,6 +6,9 @@
 # comes back under $OUT (default reproduce_$TASK), so that several sessions can share one GPU, each in the
 # background with its own NAME and XLA_PYTHON_CLIENT_MEM_FRACTION. Two files come back per NAME (at most 8 do):
 # its log and a tarball of runs/$NAME without checkpoints (the runs, curves and the reproduction table).
+# Sharing buys no throughput for groups as large as the one-GPU scale's (two KickBall HIDIO groups of 3 runs on
+# one H100, 2026-12-21: 3.4-3.7K env steps/s per run each, 7.4-8.2K alone; BENCHMARKS.md): it only lets two
+# groups move at once, and both compile at the same time. Run them in turn where the GPU time allows.
 set -o pipefail
 : "${OUT:?set OUT}" "${BUDGET_S:=570}" "${TASK:=pusher}" "${PY:=python3}" "${NAME:=reproduce_$TASK}"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
