@@ -114,6 +114,11 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     every = cfg.loop.eval_every
     next_eval = None if not every else (0 if steps == 0 else (steps // every + 1) * every)
     next_save = (steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every if saver else None
+    cache = getattr(jax.config, "jax_compilation_cache_dir", None)
+    # The bar stands at 0 until the first chunk returns: say why, so that a CPU run does not look hung.
+    print("the bar moves after the first chunk, which compiles the training step and the evaluation: minutes on a "
+          "CPU (KickBall's first chunk took 7 on 2 cores), about one on a GPU"
+          + (f"; a rerun of the same shapes loads them from {cache}" if cache else ""), flush=True)
     bar = None
     if progress:
         from tqdm import tqdm
