@@ -56,6 +56,12 @@ class KickBallConfig(DiffDriveConfig):
     # scripted controller's 69% -> 79%). A departure, for finding out why KickBall falls short; a value, not a
     # branch, so the physics program is the same.
     ball_damping: float = 0.0
+    # The ball's moment of inertia about its centre, kg m^2, the same about every axis. 0 (the default): MuJoCo's
+    # solid sphere from the geom, 2/5 m r^2 = 0.000968, ENVS.md's ball. The reference's (SocialRobot's
+    # models/ball/model.sdf) is 0.00323, 4/3 m r^2: a ball kicked into a slide rolls on at v / (1 + I / (m r^2)),
+    # 0.43 of the kick's speed there against 0.71 here. A departure, for finding out why KickBall falls short;
+    # a model value like ball_damping.
+    ball_inertia: float = 0.0
 
     def validate(self) -> None:
         super().validate()
@@ -69,6 +75,9 @@ class KickBallConfig(DiffDriveConfig):
         if not (math.isfinite(self.ball_damping) and self.ball_damping >= 0):
             raise ValueError(f"ball_damping must be a finite drag >= 0 in N s/m (0: ENVS.md's ball), "
                              f"got {self.ball_damping}")
+        if not (math.isfinite(self.ball_inertia) and self.ball_inertia >= 0):
+            raise ValueError(f"ball_inertia must be a finite moment of inertia >= 0 in kg m^2 (0: the geom's solid "
+                             f"sphere, ENVS.md's ball; the reference's 0.00323), got {self.ball_inertia}")
 
 
 class KickBall(DiffDriveTask):
@@ -91,6 +100,11 @@ class KickBall(DiffDriveTask):
         model = super().build_model(config)
         dof = model.jnt_dofadr[model.joint("ball").id]  # a free joint's dofs: x, y, z, then the rotation
         model.dof_damping[dof:dof + 2] = config.ball_damping
+        if config.ball_inertia:
+            model.body_inertia[model.body("ball").id] = config.ball_inertia
+            # What the compiler derived from the inertia: C MuJoCo's cached mass-matrix entries of the ball (without
+            # this it steps the old ball) and dof_invweight0, which scales the contacts' softness (MJX's as well).
+            mujoco.mj_setConst(model, mujoco.MjData(model))
         return model
 
     def _reset_task(self, rng):

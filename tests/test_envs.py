@@ -364,6 +364,37 @@ def test_ball_damping_stops_a_rolling_ball_and_none_lets_it_roll_on():
         envs_mjx.make("kick_ball", ball_damping=-1.0)
 
 
+def test_ball_inertia_sets_the_speed_a_kicked_ball_rolls_on_at():
+    """A ball set sliding at 2 m/s with no spin, for 1 s of the task's physics (C MuJoCo on the model the env runs):
+    floor friction turns the slide into rolling at v / (1 + I / (m r^2)), 5/7 of it for the default's solid sphere,
+    3/7 for the reference's ball_inertia=0.00323 (4/3 m r^2)."""
+    import mujoco
+
+    from envs_mjx.kick_ball import BALL_RADIUS
+
+    for inertia, ratio in ((0.0, 5 / 7), (0.00323, 3 / 7)):
+        env = envs_mjx.make("kick_ball", ball_inertia=inertia)
+        m = env.mj_model
+        ball = m.body("ball").id
+        if inertia:
+            assert np.allclose(np.asarray(env.mjx_model.body_inertia)[ball], inertia)  # the MJX model the env steps
+            # ... with the constants derived from it, C's and MJX's alike (contact softness scales with these)
+            np.testing.assert_allclose(np.asarray(env.mjx_model.dof_invweight0), m.dof_invweight0, rtol=1e-6)
+            assert m.dof_invweight0[6] < 0.5 / (0.4 * m.body_mass[ball] * BALL_RADIUS ** 2)
+        else:
+            np.testing.assert_allclose(m.body_inertia[ball], 0.4 * m.body_mass[ball] * BALL_RADIUS ** 2, rtol=1e-6)
+        d = mujoco.MjData(m)
+        d.qpos[3:6] = (1.0, -3.5, BALL_RADIUS)
+        d.qvel[3] = 2.0
+        for _ in range(int(round(1.0 / m.opt.timestep))):
+            mujoco.mj_step(m, d)
+        speed, spin = float(np.linalg.norm(d.qvel[3:5])), float(d.qvel[7])
+        assert abs(speed - 2.0 * ratio) < 0.03, (inertia, speed)
+        assert abs(spin * BALL_RADIUS - speed) < 0.03, (inertia, speed, spin)  # rolling, no longer sliding
+    with pytest.raises(ValueError, match=r"ball_inertia must be a finite moment of inertia >= 0 .* got -0.1"):
+        envs_mjx.make("kick_ball", ball_inertia=-0.1)
+
+
 def test_the_fixed_loop_gives_mjx_own_physics():
     # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do.
     # MJX's own loop is test_envs' rollout, compiled once for both modules (tests/rollouts.py).
