@@ -223,6 +223,8 @@ def markdown(table: dict) -> str:
              "group's: the time to the budget of all of them at once.", "",
              "Target: the mean success over seeds the project sets out to reach (the paper's figure); 'reached' is the",
              "first evaluation where it did, in env steps and the group's training wall-clock (compile included).", "",
+             "A variant of a task (--env-set, e.g. KickBall's shaping) is never a row here: its table is written to",
+             "its own --out directory, and its task column names the change (README, 'Reproducing the paper').", "",
              "| task | method | obs | physics | success | seeds | env steps | wall-clock | target | reached | card | "
              "the paper |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
