@@ -117,7 +117,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     cache = getattr(jax.config, "jax_compilation_cache_dir", None)
     # The bar stands at 0 until the first chunk returns: say why, so that a CPU run does not look hung.
     print("the bar moves after the first chunk, which compiles the training step and the evaluation: minutes on a "
-          "CPU (KickBall's first chunk took 7 on 2 cores), one to three on a GPU"
+          "CPU (KickBall's first chunk: 5-7 on 2 cores), one to three on a GPU"
           + (f"; a rerun of the same shapes loads them from {cache}" if cache else ""), flush=True)
     bar = None
     if progress:
