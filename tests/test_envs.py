@@ -339,25 +339,33 @@ def test_mjx_finds_the_gate_contacts_c_mujoco_finds():
                    for _, q, rn in ref), case
 
 
+def _ball_after_one_second(model, speed_x: float, spin_y: float) -> np.ndarray:
+    """KickBall's qvel after 1 s of C MuJoCo from rest, but for the ball, set far from everything moving along x
+    at `speed_x` with `spin_y` about y (the spin that rolls it along x at spin_y * r)."""
+    import mujoco
+
+    from envs_mjx.kick_ball import BALL_RADIUS
+
+    d = mujoco.MjData(model)
+    d.qpos[3:6] = (1.0, -3.5, BALL_RADIUS)
+    d.qvel[3], d.qvel[7] = speed_x, spin_y
+    for _ in range(int(round(1.0 / model.opt.timestep))):
+        mujoco.mj_step(model, d)
+    return d.qvel.copy()
+
+
 def test_ball_damping_stops_a_rolling_ball_and_none_lets_it_roll_on():
     """A ball rolling at 2 m/s, far from everything, for 1 s of the task's physics (C MuJoCo on the model the env
     runs, no jit): the default keeps its speed (sliding friction only), KickBall's ball_damping=0.21 N s/m slows it
     as m_eff dv/dt = -b v with m_eff = m + I / r^2 = 0.21 kg, to 2 / e."""
-    import mujoco
-
     from envs_mjx.kick_ball import BALL_RADIUS
 
     speeds = {}
     for b in (0.0, 0.21):
         env = envs_mjx.make("kick_ball", ball_damping=b)
-        m = env.mj_model
         assert np.allclose(np.asarray(env.mjx_model.dof_damping)[3:5], b)  # the MJX model the env steps
-        d = mujoco.MjData(m)
-        d.qpos[3:6] = (1.0, -3.5, BALL_RADIUS)
-        d.qvel[3], d.qvel[7] = 2.0, 2.0 / BALL_RADIUS  # x, and the spin about y that rolls it along x
-        for _ in range(int(round(1.0 / m.opt.timestep))):
-            mujoco.mj_step(m, d)
-        speeds[b] = float(np.linalg.norm(d.qvel[3:5]))
+        qvel = _ball_after_one_second(env.mj_model, 2.0, 2.0 / BALL_RADIUS)  # and the spin that rolls it along x
+        speeds[b] = float(np.linalg.norm(qvel[3:5]))
     assert abs(speeds[0.0] - 2.0) < 0.02, speeds
     assert abs(speeds[0.21] - 2.0 / np.e) < 0.05, speeds
     with pytest.raises(ValueError, match=r"ball_damping must be a finite drag >= 0 .* got -1"):
@@ -368,8 +376,6 @@ def test_ball_inertia_sets_the_speed_a_kicked_ball_rolls_on_at():
     """A ball set sliding at 2 m/s with no spin, for 1 s of the task's physics (C MuJoCo on the model the env runs):
     floor friction turns the slide into rolling at v / (1 + I / (m r^2)), 5/7 of it for the default's solid sphere,
     3/7 for the reference's ball_inertia=0.00323 (4/3 m r^2)."""
-    import mujoco
-
     from envs_mjx.kick_ball import BALL_RADIUS
 
     for inertia, ratio in ((0.0, 5 / 7), (0.00323, 3 / 7)):
@@ -383,12 +389,8 @@ def test_ball_inertia_sets_the_speed_a_kicked_ball_rolls_on_at():
             assert m.dof_invweight0[6] < 0.5 / (0.4 * m.body_mass[ball] * BALL_RADIUS ** 2)
         else:
             np.testing.assert_allclose(m.body_inertia[ball], 0.4 * m.body_mass[ball] * BALL_RADIUS ** 2, rtol=1e-6)
-        d = mujoco.MjData(m)
-        d.qpos[3:6] = (1.0, -3.5, BALL_RADIUS)
-        d.qvel[3] = 2.0
-        for _ in range(int(round(1.0 / m.opt.timestep))):
-            mujoco.mj_step(m, d)
-        speed, spin = float(np.linalg.norm(d.qvel[3:5])), float(d.qvel[7])
+        qvel = _ball_after_one_second(m, 2.0, 0.0)
+        speed, spin = float(np.linalg.norm(qvel[3:5])), float(qvel[7])
         assert abs(speed - 2.0 * ratio) < 0.03, (inertia, speed)
         assert abs(spin * BALL_RADIUS - speed) < 0.03, (inertia, speed, spin)  # rolling, no longer sliding
     with pytest.raises(ValueError, match=r"ball_inertia must be a finite moment of inertia >= 0 .* got -0.1"):
