@@ -15,10 +15,17 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 # Kept back for what follows the time limit: the stop's checkpoint (it holds the group's replay, about 10 GB for
 # 9 Pusher HIDIO runs), the summary, the tarball and the copy back. MARGIN_S (default 120).
 left=$((BUDGET_S - SECONDS - ${MARGIN_S:-120}))
-echo "reproduce for at most ${left}s"
+# A run that stalls past its time limit (a chunk that never returns) would take the log with it when the device
+# kills the command: the watchdog sends SIGABRT 20 s before the budget ends, and faulthandler writes every
+# thread's stack into the log, which comes back with the tarball. The filter drops the config's JSON dump.
+watchdog=$((left + ${MARGIN_S:-120} - 20))
+echo "reproduce for at most ${left}s (stacks dumped at ${watchdog}s if it is still running)"
 mkdir -p "$OUT/$NAME"
-$PY -m experiments.reproduce --task "$TASK" --out "runs/$NAME" --results "runs/$NAME" --time-limit "$left" "$@" \
-  2>&1 | grep -v -e '^Failed to import' -e '^ "' -e '^  ' -e '^ }' -e '^{' -e '^}' | tee "$OUT/$NAME/reproduce.log" \
-  | tail -n 40
+timeout -s ABRT -k 10 "$watchdog" \
+  $PY -X faulthandler -m experiments.reproduce --task "$TASK" --out "runs/$NAME" --results "runs/$NAME" \
+  --time-limit "$left" "$@" 2>&1 \
+  | awk '/^  File |^Thread |^Current thread |^Fatal Python/ {print; fflush(); next}
+         /^Failed to import|^ "|^  |^ }|^[{}]/ {next} {print; fflush()}' \
+  | tee "$OUT/$NAME/reproduce.log" | tail -n 60
 tar czf "$OUT/$NAME/$NAME.tgz" --exclude=checkpoints -C runs "$NAME"
 ls -la "$OUT/$NAME"
