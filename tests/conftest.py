@@ -16,6 +16,13 @@ _OWN_CACHE = "JAX_COMPILATION_CACHE_DIR" not in os.environ
 if _OWN_CACHE:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="hidio_jax_cache_")
 _CACHE = os.environ["JAX_COMPILATION_CACHE_DIR"]
+# The suite is mostly XLA compiles on 2 cores. With LLVM at -O0 the MJX programs compile in about half the CPU
+# time (GoalTask's rollout test: 90 s -> 50 s of user time), and the learning tests, whose slower code runs
+# longer, cost the same CPU time as before (the SAC one: 192 s either way). For the tests only: `make train` and
+# the benchmarks keep optimised code. Set before jax is imported; the processes the tests start inherit it.
+FAST_COMPILE = "--xla_backend_optimization_level=0"
+if FAST_COMPILE.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + FAST_COMPILE).strip()
 # Set in the workers of `pytest -n N` (pytest-xdist; `make test` runs two).
 _XDIST_WORKER = os.environ.get("PYTEST_XDIST_WORKER")
 
@@ -69,9 +76,9 @@ def _module_rank(nodeid: str) -> int:
 # first test asks: a worker's own core); the tests of the module named for each take its JSON line through a
 # `findings` fixture (`background_findings`), and the checks start only where such a test was collected.
 BACKGROUND = {
-    "tests/test_multidevice.py": ("tests.multidevice_check",
-                                  "--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false"),
-    "tests/test_multihost.py": ("tests.multihost_check", "--xla_cpu_use_fusion_emitters=false"),
+    "tests/test_multidevice.py": ("tests.multidevice_check", "--xla_force_host_platform_device_count=4 "
+                                  f"--xla_cpu_use_fusion_emitters=false {FAST_COMPILE}"),
+    "tests/test_multihost.py": ("tests.multihost_check", f"--xla_cpu_use_fusion_emitters=false {FAST_COMPILE}"),
 }
 
 

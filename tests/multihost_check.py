@@ -33,8 +33,10 @@ def free_port() -> int:
 
 
 def spawn(module_args: list[str], devices_here: int, log: str) -> subprocess.Popen:
-    env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices_here} "
-                                      "--xla_cpu_use_fusion_emitters=false"}
+    # this process's flags (the suite's, or the module docstring's) with the device count of the one it starts
+    own = [f for f in os.environ.get("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false").split()
+           if not f.startswith("--xla_force_host_platform_device_count")]
+    env = {**os.environ, "XLA_FLAGS": " ".join([f"--xla_force_host_platform_device_count={devices_here}", *own])}
     with open(log, "w") as out:
         return subprocess.Popen([sys.executable, "-m", *module_args], cwd=ROOT, env=env, stdout=out,
                                 stderr=subprocess.STDOUT)
