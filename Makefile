@@ -46,9 +46,9 @@ lint: $(STAMP)
 # Two workers, whole modules each (a module's compiled fixtures stay in one process), longest first
 # (tests/conftest.py): most of the suite is single-threaded XLA compiles, which leave a second core idle.
 # TEST_WORKERS=0 runs it in one process. -rfEs and COLUMNS: the short summary ends the output with each failure's
-# reason whole, which is what a CI log's tail shows.
+# reason whole, which is what a CI log's tail shows; above it, the 15 slowest tests (where the time goes).
 test: lint
-	COLUMNS=200 $(BIN)/python -m pytest -q -rfEs -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
+	COLUMNS=200 $(BIN)/python -m pytest -q -rfEs -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=15
 
 # make train ENV=kickball [ALGO=hidio|sac|sac_actrepeat] [STEPS=] [SEED=] [RUN=] [FEATURE=] [K=] [SHORTSIGHTED=]
 #            [SCALE=paper|one_gpu] [NUM_ENVS=] [DEVICES=] [ARGS="--set sac.batch_size=512 ..."]
