@@ -4,8 +4,9 @@
 # BUDGET_S: the seconds the whole command may take (default 570); TASK (default pusher); MARGIN_S: seconds kept
 # back after the reproduction's time limit (default 120); NAME: the run directory under runs/ and the name of what
 # comes back under $OUT (default reproduce_$TASK), so that several sessions can share one GPU, each in the
-# background with its own NAME and XLA_PYTHON_CLIENT_MEM_FRACTION. Two files come back per NAME (at most 8 do):
-# its log and a tarball of runs/$NAME without checkpoints (the runs, curves and the reproduction table).
+# background with its own NAME and XLA_PYTHON_CLIENT_MEM_FRACTION. Three files come back per NAME (at most 8
+# do): its log, the card's load (gpu.csv) and a tarball of runs/$NAME without checkpoints (the runs, curves and
+# the reproduction table).
 # Sharing buys no throughput for groups as large as the one-GPU scale's (two KickBall HIDIO groups of 3 runs on
 # one H100, 2026-12-21: 3.4-3.7K env steps/s per run each, 7.4-8.2K alone; BENCHMARKS.md): it only lets two
 # groups move at once, and both compile at the same time. Run them in turn where the GPU time allows.
@@ -21,11 +22,15 @@ left=$((BUDGET_S - SECONDS - ${MARGIN_S:-120}))
 watchdog=$((left + ${MARGIN_S:-120} - 20))
 echo "reproduce for at most ${left}s (stacks dumped at ${watchdog}s if it is still running)"
 mkdir -p "$OUT/$NAME"
+# The card's load every 30 s beside it (gpu.csv): a stall with the GPU at 100% is a kernel, at 0% the host.
+nvidia-smi --query-gpu=timestamp,utilization.gpu,memory.used --format=csv -l 30 >"$OUT/$NAME/gpu.csv" 2>/dev/null &
+smi=$!
 timeout -s ABRT -k 10 "$watchdog" \
   $PY -X faulthandler -m experiments.reproduce --task "$TASK" --out "runs/$NAME" --results "runs/$NAME" \
   --time-limit "$left" "$@" 2>&1 \
   | awk '/^  File |^Thread |^Current thread |^Fatal Python/ {print; fflush(); next}
          /^Failed to import|^ "|^  |^ }|^[{}]/ {next} {print; fflush()}' \
   | tee "$OUT/$NAME/reproduce.log" | tail -n 60
+kill "$smi" 2>/dev/null
 tar czf "$OUT/$NAME/$NAME.tgz" --exclude=checkpoints -C runs "$NAME"
 ls -la "$OUT/$NAME"
