@@ -15,6 +15,9 @@ set -o pipefail
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 # Kept back for what follows the time limit: the stop's checkpoint (it holds the group's replay, about 10 GB for
 # 9 Pusher HIDIO runs), the summary, the tarball and the copy back. MARGIN_S (default 120).
+if [ "${MARGIN_S:-120}" -lt 30 ]; then
+  echo "MARGIN_S=${MARGIN_S} is too small: the stop's checkpoint and the watchdog (20 s) need >= 30 s" >&2; exit 2
+fi
 left=$((BUDGET_S - SECONDS - ${MARGIN_S:-120}))
 # A run that stalls past its time limit (a chunk that never returns) would take the log with it when the device
 # kills the command: the watchdog sends SIGABRT 20 s before the budget ends, and faulthandler writes every

@@ -17,7 +17,7 @@ if _OWN_CACHE:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="hidio_jax_cache_")
 _CACHE = os.environ["JAX_COMPILATION_CACHE_DIR"]
 # The suite is mostly XLA compiles on 2 cores. With LLVM at -O0 the MJX programs compile in about half the CPU
-# time (GoalTask's rollout test: 90 s -> 50 s of user time), and the learning tests, whose slower code runs
+# time (GoalTask's rollout test: 90 s -> 50 s of user CPU), and the learning tests, whose slower code runs
 # longer, cost the same CPU time as before (the SAC one: 192 s either way). For the tests only: `make train` and
 # the benchmarks keep optimised code. Set before jax is imported; the processes the tests start inherit it.
 FAST_COMPILE = "--xla_backend_optimization_level=0"
