@@ -11,18 +11,18 @@
 # one H100, 2026-12-21: 3.4-3.7K env steps/s per run each, 7.4-8.2K alone; BENCHMARKS.md): it only lets two
 # groups move at once, and both compile at the same time. Run them in turn where the GPU time allows.
 set -o pipefail
-: "${OUT:?set OUT}" "${BUDGET_S:=570}" "${TASK:=pusher}" "${PY:=python3}" "${NAME:=reproduce_$TASK}"
+: "${OUT:?set OUT}" "${MARGIN_S:=120}" "${BUDGET_S:=570}" "${TASK:=pusher}" "${PY:=python3}" "${NAME:=reproduce_$TASK}"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 # Kept back for what follows the time limit: the stop's checkpoint (it holds the group's replay, about 10 GB for
 # 9 Pusher HIDIO runs), the summary, the tarball and the copy back. MARGIN_S (default 120).
-if [ "${MARGIN_S:-120}" -lt 30 ]; then
+if [ "$MARGIN_S" -lt 30 ]; then
   echo "MARGIN_S=${MARGIN_S} is too small: the stop's checkpoint and the watchdog (20 s) need >= 30 s" >&2; exit 2
 fi
-left=$((BUDGET_S - SECONDS - ${MARGIN_S:-120}))
+left=$((BUDGET_S - SECONDS - MARGIN_S))
 # A run that stalls past its time limit (a chunk that never returns) would take the log with it when the device
 # kills the command: the watchdog sends SIGABRT 20 s before the budget ends, and faulthandler writes every
 # thread's stack into the log, which comes back with the tarball. The filter drops the config's JSON dump.
-watchdog=$((left + ${MARGIN_S:-120} - 20))
+watchdog=$((left + MARGIN_S - 20))
 echo "reproduce for at most ${left}s (stacks dumped at ${watchdog}s if it is still running)"
 mkdir -p "$OUT/$NAME"
 # The card's load every 30 s beside it (gpu.csv): a stall with the GPU at 100% is a kernel, at 0% the host.

@@ -75,21 +75,22 @@ def _module_rank(nodeid: str) -> int:
 # start as soon as collection ends and run beside the rest of the suite (under pytest-xdist, when their module's
 # first test asks: a worker's own core); the tests of the module named for each take its JSON line through a
 # `findings` fixture (`background_findings`), and the checks start only where such a test was collected.
+# Each takes the suite's XLA flags (MJX's CPU flag, FAST_COMPILE) and its own.
 BACKGROUND = {
-    "tests/test_multidevice.py": ("tests.multidevice_check", "--xla_force_host_platform_device_count=4 "
-                                  f"--xla_cpu_use_fusion_emitters=false {FAST_COMPILE}"),
-    "tests/test_multihost.py": ("tests.multihost_check", f"--xla_cpu_use_fusion_emitters=false {FAST_COMPILE}"),
+    "tests/test_multidevice.py": ("tests.multidevice_check", "--xla_force_host_platform_device_count=4"),
+    "tests/test_multihost.py": ("tests.multihost_check", ""),
 }
 
 
-def start_background(module: str, xla_flags: str) -> tuple[subprocess.Popen, str]:
+def start_background(module: str, extra_xla_flags: str) -> tuple[subprocess.Popen, str]:
     """The checks' process and its folder (their files; its stdout and stderr in files, not pipes, which would
     stall it once full while nobody reads them)."""
     out = tempfile.mkdtemp(prefix="hidio_bg_")
+    flags = f"{os.environ.get('XLA_FLAGS', '')} {extra_xla_flags}".strip()
     with open(os.path.join(out, "stdout"), "w") as so, open(os.path.join(out, "stderr"), "w") as se:
         proc = subprocess.Popen([sys.executable, "-m", module, out],
                                 cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                env={**os.environ, "XLA_FLAGS": xla_flags}, stdout=so, stderr=se)
+                                env={**os.environ, "XLA_FLAGS": flags}, stdout=so, stderr=se)
     return proc, out
 
 
