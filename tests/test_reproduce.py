@@ -23,7 +23,9 @@ SMALL = ["--set", "loop.num_envs=4", "--set", "loop.rollout_length=10", "--set",
 def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     out, res = str(tmp_path / "repro"), str(tmp_path / "results")
     args = ["--methods", "sac", "--seeds", "2", "--steps", "1200", "--out", out, "--results", res, *SMALL]
-    assert driver.main("reacher", [*args, "--time-limit", "0.001"]) == 0  # one chunk (400 steps), then it stops
+    # One chunk (400 steps), then it stops: 1 s is less than the first chunk's compile, and more than the driver
+    # takes before it starts the group (1 ms could run out there on 2 busy cores, and nothing would train).
+    assert driver.main("reacher", [*args, "--time-limit", "1"]) == 0
     assert "unfinished (run again to resume): sac_s0, sac_s1" in capsys.readouterr().out
     runs = [driver.run_dir(out, "sac", s) for s in (0, 1)]
     assert [driver.progress(r)[0] for r in runs] == [400, 400]
