@@ -127,17 +127,21 @@ class Trainer:
                  **self.agent.step_stats(record)}
         return (nxt, carry), (record, stats)
 
-    def iteration(self, ts: TrainState) -> tuple[TrainState, dict]:
-        key, k_roll, k_upd = jax.random.split(ts.key, 3)
-        k_roll, k_upd = parallel.local_key(k_roll, self.axis), parallel.local_key(k_upd, self.axis)
+    def rollout(self, ts: TrainState, agent_state, key: jax.Array):
+        """An iteration's rollout_length steps of every env from ts, acting with agent_state (random actions in the
+        warm-up) -> ((env_state, carry), (records, per-step stats))."""
         random = ts.env_steps < self.warmup_steps
-        agent_state = self.agent.with_env_steps(ts.agent, ts.env_steps)
 
         def step(c, k):
             return self._rollout_step(agent_state, *c, k, random)
 
-        (env_state, carry), (records, stats) = jax.lax.scan(
-            step, (ts.env_state, ts.carry), jax.random.split(k_roll, self.rollout_length))
+        return jax.lax.scan(step, (ts.env_state, ts.carry), jax.random.split(key, self.rollout_length))
+
+    def iteration(self, ts: TrainState) -> tuple[TrainState, dict]:
+        key, k_roll, k_upd = jax.random.split(ts.key, 3)
+        k_roll, k_upd = parallel.local_key(k_roll, self.axis), parallel.local_key(k_upd, self.axis)
+        agent_state = self.agent.with_env_steps(ts.agent, ts.env_steps)
+        (env_state, carry), (records, stats) = self.rollout(ts, agent_state, k_roll)
         stats = parallel.psum(jax.tree_util.tree_map(jnp.sum, stats), self.axis)
         replay = self.agent.insert(ts.replay, records)
         # Before the updates (and from the warm-up on), so that they read this rollout at the scale the next acts at.

@@ -26,8 +26,9 @@ def leaf_report(tree, label: str, top: int = 6) -> None:
         if not hasattr(x, "dtype") or not jnp.issubdtype(x.dtype, jnp.floating) or x.size == 0:
             continue
         a = np.asarray(x)
-        bad = int(np.sum(~np.isfinite(a)))
-        rows.append((bad, float(np.nanmax(np.abs(a))) if bad < a.size else float("nan"), jax.tree_util.keystr(path)))
+        finite = np.abs(a[np.isfinite(a)])
+        rows.append((a.size - finite.size, float(finite.max()) if finite.size else float("nan"),
+                     jax.tree_util.keystr(path)))
     bad = [r for r in rows if r[0]]
     print(f"  {label}: {len(rows)} float leaves, {len(bad)} with non-finite values", flush=True)
     for n, m, p in bad[:top]:
@@ -52,11 +53,8 @@ def main() -> int:
     print(f"restored {meta['dir']}/{meta['step']}; device {jax.devices()[0].device_kind}", flush=True)
     trainer = runs.trainer
 
-    def rollout(ts):
-        agent_state = trainer.agent.with_env_steps(ts.agent, ts.env_steps)
-        keys = jax.random.split(jax.random.split(ts.key, 3)[1], trainer.rollout_length)
-        step = lambda c, k: trainer._rollout_step(agent_state, *c, k, ts.env_steps < trainer.warmup_steps)  # noqa: E731
-        return jax.lax.scan(step, (ts.env_state, ts.carry), keys)
+    def rollout(ts):  # the rollout of Trainer.iteration(ts): its agent state and key
+        return trainer.rollout(ts, trainer.agent.with_env_steps(ts.agent, ts.env_steps), jax.random.split(ts.key, 3)[1])
 
     roll, one = jax.jit(jax.vmap(rollout)), jax.jit(jax.vmap(trainer.iteration))
     i = 0
@@ -66,7 +64,7 @@ def main() -> int:
             leaf_report(state.env_state, f"iteration {i} env state")
         t0 = time.perf_counter()
         print(f"iteration {i} at {int(state.env_steps[0])} env steps: rollout", flush=True)
-        (env_state, _), (records, stats) = jax.block_until_ready(roll(state))
+        jax.block_until_ready(roll(state))
         t1 = time.perf_counter()
         print(f"iteration {i}: rollout {t1 - t0:.2f}s; iteration", flush=True)
         new, metrics = jax.block_until_ready(one(state))
