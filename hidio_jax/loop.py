@@ -137,10 +137,15 @@ class Trainer:
 
         return jax.lax.scan(step, (ts.env_state, ts.carry), jax.random.split(key, self.rollout_length))
 
-    def iteration(self, ts: TrainState) -> tuple[TrainState, dict]:
+    def iteration_inputs(self, ts: TrainState):
+        """What an iteration from ts draws first -> (the state's next key, this device's rollout key and update
+        key, the agent state it acts with)."""
         key, k_roll, k_upd = jax.random.split(ts.key, 3)
         k_roll, k_upd = parallel.local_key(k_roll, self.axis), parallel.local_key(k_upd, self.axis)
-        agent_state = self.agent.with_env_steps(ts.agent, ts.env_steps)
+        return key, k_roll, k_upd, self.agent.with_env_steps(ts.agent, ts.env_steps)
+
+    def iteration(self, ts: TrainState) -> tuple[TrainState, dict]:
+        key, k_roll, k_upd, agent_state = self.iteration_inputs(ts)
         (env_state, carry), (records, stats) = self.rollout(ts, agent_state, k_roll)
         stats = parallel.psum(jax.tree_util.tree_map(jnp.sum, stats), self.axis)
         replay = self.agent.insert(ts.replay, records)

@@ -53,8 +53,9 @@ def main() -> int:
     print(f"restored {meta['dir']}/{meta['step']}; device {jax.devices()[0].device_kind}", flush=True)
     trainer = runs.trainer
 
-    def rollout(ts):  # the rollout of Trainer.iteration(ts): its agent state and key
-        return trainer.rollout(ts, trainer.agent.with_env_steps(ts.agent, ts.env_steps), jax.random.split(ts.key, 3)[1])
+    def rollout(ts):  # the rollout of Trainer.iteration(ts), from the same agent state and key
+        _, k_roll, _, agent_state = trainer.iteration_inputs(ts)
+        return trainer.rollout(ts, agent_state, k_roll)
 
     roll, one = jax.jit(jax.vmap(rollout)), jax.jit(jax.vmap(trainer.iteration))
     i = 0
