@@ -44,7 +44,7 @@ from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
 from hidio_jax.loop import TRACE_COUNTS, for_steps_left, summarize
-from hidio_jax.run_log import RunLog, last_record, versions, write_config, write_json_atomic
+from hidio_jax.run_log import RunLog, rewind, versions, write_config, write_json_atomic
 from hidio_jax.train import eval_summary, parse_sets
 
 
@@ -112,7 +112,7 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     identities = [c.to_dict() for c in cfgs]
     os.makedirs(out_dir, exist_ok=True)
     state = runs.init()
-    resume = os.path.isdir(ckpt.checkpoint_dir(out_dir)) and ckpt.latest_step(out_dir) is not None
+    resume = ckpt.saved_step(out_dir) is not None
     if resume:
         state, meta = ckpt.restore(out_dir, state, cfgs[0], runs=identities)
         print(f"resumed {len(cfgs)} runs from {meta['dir']}/{meta['step']}"
@@ -124,7 +124,8 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
         d = os.path.join(out_dir, "runs", name)
         os.makedirs(d, exist_ok=True)
         write_config(d, cfg, device=jax.devices()[0].device_kind)
-        wall_before.append(float(last_record(d).get("total_wall_s", 0.0)) if resume else 0.0)
+        # A fresh group rewinds to 0: records of an attempt killed before its first checkpoint are not this run's.
+        wall_before.append(rewind(d, int(state.env_steps[0])))
         logs.append(RunLog(d, tensorboard=False))
     print(f"{len(cfgs)} runs of {cfgs[0].algo} on {cfgs[0].env} in one program, {loop.total_steps} env steps each, "
           f"{loop.num_envs} envs, replay ratio {cfgs[0].replay_ratio:.1f}; device {jax.devices()[0].device_kind}",

@@ -114,6 +114,11 @@ def latest_step(path: str) -> int | None:
     return max(steps) if steps else None
 
 
+def saved_step(run_dir: str) -> int | None:
+    """The latest checkpoint's step of a run (or group) directory; None where it has none yet."""
+    return latest_step(run_dir) if os.path.isdir(checkpoint_dir(run_dir)) else None
+
+
 def read_meta(path: str) -> dict:
     ckpt_dir, step = _resolve(path)
     step = step if step is not None else latest_step(path)

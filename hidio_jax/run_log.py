@@ -56,9 +56,51 @@ def last_record(run_dir: str) -> dict:
     return records[-1] if records else {}
 
 
+SUPERSEDED = "metrics_superseded.jsonl"
+
+
+def rewind(run_dir: str, step: int) -> float:
+    """Ready a run dir's metrics.jsonl for a resume from its checkpoint at `step`, and return the run's
+    total_wall_s there (0.0 if no record reaches it).
+
+    A command killed between two checkpoints (a device's time limit, a stall, kill -9) has logged chunks that the
+    resume trains again. Left in place they would be counted twice: in the curve, and in the wall-clock the next
+    command adds to. They move to metrics_superseded.jsonl (appended, so nothing is lost), and so does a last line
+    the kill cut short. Process 0 writes (`is_primary`); every process reads the same total_wall_s, since the
+    records up to `step` are the same before and after the rewrite."""
+    path = os.path.join(run_dir, "metrics.jsonl")
+    if not os.path.isfile(path):
+        return 0.0
+    with open(path) as f:
+        lines = [line for line in f.read().splitlines() if line.strip()]
+    kept, later = [], []
+    for i, line in enumerate(lines):
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as e:
+            if i < len(lines) - 1:  # only the last line can be one that a kill cut short
+                raise ValueError(f"{path}: line {i + 1} is not a JSON record ({e}); the run's metrics are damaged "
+                                 f"before its checkpoint at {step} env steps") from e
+            later.append(line)
+            continue
+        (kept if int(record["env_steps"]) <= step else later).append(line)
+    wall = float(json.loads(kept[-1]).get("total_wall_s", 0.0)) if kept else 0.0
+    if later and is_primary():
+        # The superseded records first: a kill between the two writes leaves them in both files, never in neither.
+        with open(os.path.join(run_dir, SUPERSEDED), "a") as f:
+            f.write("".join(line + "\n" for line in later))
+            f.flush()
+            os.fsync(f.fileno())
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w") as f:
+            f.write("".join(line + "\n" for line in kept))
+        os.replace(tmp, path)
+    return wall
+
+
 def eval_points(records: list[dict]) -> list[dict]:
-    """The eval records by env steps; a resume re-logs the steps after its checkpoint, and the later record of a
-    step is the one that counts."""
+    """The eval records by env steps; the later record of a step is the one that counts (metrics written before
+    `rewind` can hold a step twice: a resume re-logged the steps after its checkpoint)."""
     by_step = {int(r["env_steps"]): r for r in records if "eval_success_rate" in r}
     return [by_step[s] for s in sorted(by_step)]
 
@@ -66,7 +108,9 @@ def eval_points(records: list[dict]) -> list[dict]:
 class RunLog:
     """metrics.jsonl, TensorBoard and curve.png of a run dir, written by process 0 alone (`is_primary`)."""
 
-    def __init__(self, run_dir: str, tensorboard: bool = True):
+    def __init__(self, run_dir: str, tensorboard: bool = True, resume_step: int | None = None):
+        """`resume_step`: the checkpoint a resumed run goes on from. TensorBoard then hides the events a killed
+        command logged after it (its purge_step, as `rewind` does for metrics.jsonl)."""
         self.dir = run_dir
         self.primary = is_primary()
         os.makedirs(run_dir, exist_ok=True)
@@ -75,7 +119,8 @@ class RunLog:
         if tensorboard and self.primary:
             from tensorboardX import SummaryWriter
 
-            self._tb = SummaryWriter(os.path.join(run_dir, "tb"))
+            purge = None if resume_step is None else resume_step + 1
+            self._tb = SummaryWriter(os.path.join(run_dir, "tb"), purge_step=purge)
         # A resumed run's curve starts from the evaluations its earlier commands logged.
         self.evals: list[dict] = eval_points(read_records(os.path.join(run_dir, "metrics.jsonl")))
 

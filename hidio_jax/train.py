@@ -29,7 +29,7 @@ from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
 from hidio_jax.experiment import build
 from hidio_jax.loop import for_steps_left, summarize
-from hidio_jax.run_log import RunLog, last_record, versions, write_config
+from hidio_jax.run_log import RunLog, rewind, versions, write_config
 
 
 def parse_sets(items: list[str] | None, flag: str) -> dict[str, str]:
@@ -108,7 +108,10 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
               f"{'' if meta['with_replay'] else '; its replay was not saved: starting from an empty one'})",
               flush=True)
     saver = ckpt.Checkpointer(run_dir, cfg.loop.checkpoint_keep) if cfg.loop.checkpoint_every else None
-    log = RunLog(run_dir, tensorboard=tensorboard)
+    # total_wall_s counts the wall-clock of every command the run took (wall_s restarts with each), up to the
+    # checkpoint this one goes on from
+    wall_before = rewind(run_dir, int(state.env_steps)) if resume else 0.0
+    log = RunLog(run_dir, tensorboard=tensorboard, resume_step=int(state.env_steps) if resume else None)
 
     steps = int(state.env_steps)
     every = cfg.loop.eval_every
@@ -125,8 +128,6 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
 
         bar = tqdm(total=cfg.loop.total_steps, initial=steps, unit="step", unit_scale=True, dynamic_ncols=True,
                    file=sys.stdout)
-    # total_wall_s counts the wall-clock of every command the run took (wall_s restarts with each)
-    wall_before = float(last_record(run_dir).get("total_wall_s", 0.0)) if resume else 0.0
     last_eval, t_start, short = {}, time.perf_counter(), {}
     try:
         while steps < cfg.loop.total_steps:

@@ -114,6 +114,12 @@ def test_resumed_run_is_the_same_run(runs):
 
     ra, rb = records(full), records(cut)
     assert ra.keys() == rb.keys()
+    # Each step once, in order, and a wall-clock that only grows: whatever the killed command logged after its
+    # last checkpoint went to the superseded records when the resume began (run_log.rewind).
+    cut_records = [json.loads(line) for line in (cut / "metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in cut_records] == sorted(ra)
+    walls = [r["total_wall_s"] for r in cut_records]
+    assert walls == sorted(walls)
     for step in ra:
         assert ra[step] == rb[step], step
     # And the same evaluation from both.
@@ -167,6 +173,13 @@ def test_run_dir_holds_config_metrics_and_tensorboard(runs):
     # The killed run logged its first chunks, the resumed one the rest, from where the checkpoint was.
     cut_steps = [json.loads(line)["env_steps"] for line in (cut / "metrics.jsonl").read_text().splitlines()]
     assert cut_steps[-1] == 2 * N * CHUNK and set(cut_steps) == {CHUNK * (i + 1) for i in range(2 * N)}
+    # TensorBoard: the resumed command's events start with a purge just past its checkpoint, and follow it.
+    from tests.test_train_cli import tensorboard_events
+
+    events = tensorboard_events(cut / "tb")
+    starts = [(f, step) for f, step, what in events if what == "session_log START"]
+    assert len(starts) == 1 and (starts[0][1] - 1) % CHUNK == 0 and starts[0][1] - 1 < 2 * N * CHUNK, starts
+    assert all(step >= starts[0][1] for f, step, what in events if f == starts[0][0])
 
 
 def test_eval_restores_the_policy_alone_and_writes_eval_json(runs, capsys):

@@ -23,16 +23,29 @@ SMALL = ["--set", "loop.num_envs=4", "--set", "loop.rollout_length=10", "--set",
 def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     out, res = str(tmp_path / "repro"), str(tmp_path / "results")
     args = ["--methods", "sac", "--seeds", "2", "--steps", "1200", "--out", out, "--results", res, *SMALL]
+    runs = [driver.run_dir(out, "sac", s) for s in (0, 1)]
+    # An attempt killed before its first checkpoint left a record: the fresh start sets it aside.
+    stale = {"env_steps": 400, "wall_s": 5000.0, "total_wall_s": 5000.0, "eval_success_rate": 1.0}
+    os.makedirs(runs[0])
+    with open(os.path.join(runs[0], "metrics.jsonl"), "w") as f:
+        f.write(json.dumps(stale) + "\n")
     # One chunk (400 steps), then it stops: 1 s is less than the first chunk's compile, and more than the driver
     # takes before it starts the group (1 ms could run out there on 2 busy cores, and nothing would train).
     assert driver.main("reacher", [*args, "--time-limit", "1"]) == 0
     assert "unfinished (run again to resume): sac_s0, sac_s1" in capsys.readouterr().out
-    runs = [driver.run_dir(out, "sac", s) for s in (0, 1)]
+    assert [json.loads(line) for line in open(os.path.join(runs[0], "metrics_superseded.jsonl"))] == [stale]
+    assert driver.read_metrics(runs[0])[0]["total_wall_s"] < 5000.0  # counted from 0, not from the stale record
     assert [driver.progress(r)[0] for r in runs] == [400, 400]
     assert not os.path.exists(os.path.join(res, "reproduction.json"))  # nothing finished, nothing claimed
     # Replays are kept out of checkpoints here (max 0 MiB), but for the time limit's stop: the resume goes on
     # from the replay it stopped with.
     assert read_meta(os.path.join(out, "sac"))["with_replay"]
+    # What a command killed after logging a chunk past its last checkpoint leaves (a device's limit, a stall): the
+    # resume trains that chunk again, so its record must neither stay in the curve nor add to the wall-clock.
+    killed = {"env_steps": 800, "wall_s": 999.0, "total_wall_s": 999.0, "eval_success_rate": 1.0}
+    for r in runs:
+        with open(os.path.join(r, "metrics.jsonl"), "a") as f:
+            f.write(json.dumps(killed) + "\n")
 
     assert driver.main("reacher", args) == 0
     printed = capsys.readouterr().out
@@ -43,6 +56,8 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
         steps, wall = driver.progress(r)
         assert steps == 1200 and [m["env_steps"] for m in metrics] == [400, 800, 1200]
         assert wall == pytest.approx(metrics[0]["wall_s"] + metrics[-1]["wall_s"], rel=1e-6)  # both commands
+        aside = [json.loads(line) for line in open(os.path.join(r, "metrics_superseded.jsonl"))]
+        assert aside == ([stale] if r == runs[0] else []) + [killed]
     assert rows[0][-1]["train_return"] != rows[1][-1]["train_return"]  # two seeds, not one run twice
     table = json.load(open(os.path.join(res, "reproduction.json")))
     r = table["reacher"]["sac"]
@@ -71,6 +86,33 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
         assert ev["env_steps"] == 1200 and ev["seed_of_run"] == r and ev["run_index"] == r
         policy = load_policy(group, r)[4].actor_params
         chex.assert_trees_all_equal(policy, run_slice(full.agent, r).actor_params)
+
+
+def test_a_group_logged_past_its_last_checkpoint_trains_again(tmp_path, monkeypatch):
+    """A command killed after a run logged the budget's chunk but before the group saved it: the records alone say
+    finished, the checkpoint does not, and the checkpoint wins, so that the group's final state gets saved."""
+    import experiments.sweep
+
+    trained = []
+    monkeypatch.setattr(experiments.sweep, "train_batched",
+                        lambda cfgs, names, out_dir, **kw: trained.append(names) or {"finished": True})
+    out = str(tmp_path / "repro")
+    for s in (0, 1):
+        os.makedirs(driver.run_dir(out, "sac", s))
+        with open(os.path.join(driver.run_dir(out, "sac", s), "metrics.jsonl"), "w") as f:
+            f.write(json.dumps({"env_steps": 1200, "wall_s": 1.0}) + "\n")
+    group = os.path.join(out, "sac", "checkpoints")
+
+    def train(saved):
+        trained.clear()
+        for d in saved:
+            os.makedirs(os.path.join(group, d))
+        driver.train_all("reacher", ["sac"], [0, 1], out, 1200, {}, None)
+        return trained
+
+    assert train([]) == []  # no checkpoints (a results folder): the records decide
+    assert train(["400", "800", "1200.orbax-checkpoint-tmp-7"]) == [["sac_s0", "sac_s1"]]  # a save cut short
+    assert train(["1200"]) == []
 
 
 def test_bad_input_is_refused_before_training(tmp_path, capsys):

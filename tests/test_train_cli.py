@@ -121,6 +121,84 @@ def test_a_resumed_run_log_keeps_the_earlier_evals_and_the_last_record_of_a_step
     assert [(e["env_steps"], e["eval_success_rate"]) for e in again.curve_points()] == [(100, 0.1), (200, 0.5)]
 
 
+def test_a_resume_moves_the_records_after_its_checkpoint_aside_and_counts_the_wall_clock_to_it(tmp_path):
+    from hidio_jax.run_log import SUPERSEDED, RunLog, rewind
+
+    log = RunLog(str(tmp_path), tensorboard=False)
+    for step, wall in ((100, 10.0), (200, 20.0), (300, 30.0), (400, 40.0)):
+        log.write({"env_steps": step, "total_wall_s": wall, "eval_success_rate": step / 1000, "eval_return_mean": 0.0})
+    log.close()
+    with open(tmp_path / "metrics.jsonl", "a") as f:
+        f.write('{"env_steps": 500, "total_wa')  # the kill cut the last write short
+    # The command was killed after logging 300, 400 and half of 500; its last checkpoint is at 200.
+    assert rewind(str(tmp_path), 200) == 20.0
+    steps = [json.loads(line)["env_steps"] for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert steps == [100, 200]
+    aside = (tmp_path / SUPERSEDED).read_text().splitlines()
+    assert [json.loads(line)["env_steps"] for line in aside[:2]] == [300, 400]
+    assert aside[2] == '{"env_steps": 500, "total_wa'
+    again = RunLog(str(tmp_path), tensorboard=False)
+    assert [e["env_steps"] for e in again.evals] == [100, 200]
+    again.close()
+    # Nothing after the checkpoint: nothing moves, and no file of superseded records appears where there was none.
+    assert rewind(str(tmp_path), 200) == 20.0 and len((tmp_path / SUPERSEDED).read_text().splitlines()) == 3
+    other = tmp_path / "other"
+    other.mkdir()
+    assert rewind(str(other), 100) == 0.0 and not (other / SUPERSEDED).exists()
+    # A damaged record before the checkpoint is no kill's doing: refused, naming the file and the line.
+    (other / "metrics.jsonl").write_text('{"env_steps": 100}\nnot json\n{"env_steps": 300}\n')
+    with pytest.raises(ValueError, match=r"metrics.jsonl: line 2 is not a JSON record"):
+        rewind(str(other), 300)
+
+
+def tensorboard_events(tb_dir) -> list[tuple[str, int, str]]:
+    """(event file, step, what) of every event under a TensorBoard dir, read from the TFRecord files as written
+    (8-byte length, 4-byte crc, the Event proto, 4-byte crc); `what` is the tag of a scalar, or the event kind
+    ("session_log START" for a purge)."""
+    import glob
+    import struct
+
+    from tensorboardX.proto import event_pb2
+
+    out = []
+    for path in sorted(glob.glob(os.path.join(str(tb_dir), "events.*"))):
+        data, i = open(path, "rb").read(), 0
+        while i < len(data):
+            (n,) = struct.unpack("<Q", data[i:i + 8])
+            event = event_pb2.Event()
+            event.ParseFromString(data[i + 12:i + 12 + n])
+            i += 12 + n + 4
+            kind = event.WhichOneof("what")
+            if kind == "summary":
+                out += [(path, event.step, v.tag) for v in event.summary.value]
+            elif kind == "session_log":
+                status = event_pb2.SessionLog.SessionStatus.Name(event.session_log.status)
+                out.append((path, event.step, f"session_log {status}"))
+    return out
+
+
+def test_a_resumed_run_log_has_tensorboard_hide_what_a_killed_command_logged_after_the_checkpoint(tmp_path):
+    import time
+
+    from hidio_jax.run_log import RunLog
+
+    first = RunLog(str(tmp_path))
+    for step in (100, 200, 300):
+        first.write({"env_steps": step, "critic_loss": 1.0})
+    first.close()
+    time.sleep(1.1)  # tensorboardX names event files by the second: the resumed writer's must be another file
+    again = RunLog(str(tmp_path), resume_step=200)
+    again.write({"env_steps": 300, "critic_loss": 0.5})
+    again.close()
+    events = tensorboard_events(tmp_path / "tb")
+    files = sorted({e[0] for e in events})
+    assert len(files) == 2
+    # TensorBoard drops every earlier event at or past a START's step: the first command's 300 goes, its 100 and
+    # 200 stay.
+    assert [(s, w) for f, s, w in events if f == files[1]] == [(201, "session_log START"), (300, "critic_loss")]
+    assert not any(w.startswith("session_log") for f, s, w in events if f == files[0])
+
+
 def test_a_short_run_takes_no_more_chunk_than_it_needs():
     """The chunk length comes from log_every unless the run is shorter: STEPS=4000 with 20 envs x 25 steps per
     iteration runs 8 iterations, not the 100 of log_every=50000 (which overshot to 50000 steps)."""

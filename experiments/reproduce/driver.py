@@ -26,6 +26,7 @@ import jax
 
 from experiments import curves
 from experiments.bench.common import RESULTS
+from hidio_jax import checkpoint as ckpt
 from hidio_jax import config as config_lib
 from hidio_jax.run_log import last_record, read_records, write_json_atomic
 
@@ -72,6 +73,18 @@ def progress(run_dir: str) -> tuple[int, float]:
     return int(last.get("env_steps", 0)), float(last.get("total_wall_s", last.get("wall_s", 0.0)))
 
 
+def group_finished(group_dir: str, run_dirs: list[str], steps: int) -> bool:
+    """Whether a group has nothing left to train: every run logged `steps` and, where the group has checkpoints,
+    the latest is there too. A run logs a chunk before it checkpoints it, so a command killed between the two
+    leaves the last record ahead of the checkpoint; the group then resumes from the checkpoint (rewinding that
+    record), so that its final state is saved. Without checkpoints (a results folder copied off a machine) the
+    records decide."""
+    if not all(progress(d)[0] >= steps for d in run_dirs):
+        return False
+    saved = ckpt.saved_step(group_dir)
+    return saved is None or saved >= steps
+
+
 def run_dir(out: str, method: str, seed: int) -> str:
     """Runs of one algorithm train batched in one program, under out/<algo>/ (its checkpoints there too)."""
     return os.path.join(out, METHODS[method][0], "runs", run_name(method, seed))
@@ -89,7 +102,7 @@ def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: 
     for algo in dict.fromkeys(METHODS[m][0] for m in methods):
         members = [(m, s) for m in methods if METHODS[m][0] == algo for s in seeds]
         names = [run_name(m, s) for m, s in members]
-        if all(progress(run_dir(out, m, s))[0] >= steps for m, s in members):
+        if group_finished(os.path.join(out, algo), [run_dir(out, m, s) for m, s in members], steps):
             continue
         left = None if time_limit_s is None else time_limit_s - (time.perf_counter() - t0)
         if left is not None and left <= 0:
