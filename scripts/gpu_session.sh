@@ -35,5 +35,26 @@ timeout -s ABRT -k 10 "$watchdog" \
          /^Failed to import|^ "|^  |^ }|^[{}]/ {next} {print; fflush()}' \
   | tee "$OUT/$NAME/reproduce.log" | tail -n 60
 kill "$smi" 2>/dev/null
+# Stuck or only slow? After the watchdog's abort, each run's last logged chunk says: one logged seconds before is
+# a slow run (2026-12-22: with command buffers off, 3x slower, it looked like a stall), minutes before a stuck one.
+if grep -q "^Fatal Python error: Aborted" "$OUT/$NAME/reproduce.log"; then
+  $PY - "runs/$NAME" <<'PYEOF' 2>&1 | tee -a "$OUT/$NAME/reproduce.log"
+import glob, json, os, sys, time
+for path in sorted(glob.glob(os.path.join(sys.argv[1], "*", "runs", "*", "metrics.jsonl"))):
+    lines = [line for line in open(path) if line.strip()]
+    run = os.path.basename(os.path.dirname(path))
+    if not lines:
+        print(f"after the abort: {run} logged no chunk")
+        continue
+    try:
+        last = json.loads(lines[-1])
+    except json.JSONDecodeError:
+        print(f"after the abort: {run}'s last line is cut short")
+        continue
+    print(f"after the abort: {run} logged its last chunk {time.time() - os.path.getmtime(path):.0f}s before this "
+          f"line, at {last['env_steps']} env steps, {last['wall_s']:.0f}s into its command, "
+          f"{last['env_steps_per_s']:,.0f} env steps/s")
+PYEOF
+fi
 tar czf "$OUT/$NAME/$NAME.tgz" --exclude=checkpoints -C runs "$NAME"
 ls -la "$OUT/$NAME"

@@ -3,7 +3,7 @@ at a time, each timed and blocked on, its rollout run alone first, printing the 
 largest magnitudes. A stalled iteration leaves its number as the last line (run it under `timeout -s ABRT` with
 `python -X faulthandler` for the stack).
   python -X faulthandler scripts/stall_probe.py --task kick_ball --method sac --seeds 3 --out runs/kb_sac \
-      --until 1968000
+      --steps 48000
 """
 
 import argparse
@@ -43,14 +43,19 @@ def main() -> int:
     p.add_argument("--method", default="sac", choices=list(METHODS))
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--out", required=True, help="the reproduction's --out")
-    p.add_argument("--until", type=int, required=True, help="env steps per run to probe up to")
+    p.add_argument("--steps", type=int, required=True,
+                   help="env steps per run to probe past the checkpoint (kb_stall.sh cannot know which checkpoint "
+                        "the run before it stopped at)")
     p.add_argument("--report-every", type=int, default=5, help="iterations between full state reports")
     args = p.parse_args()
+    if args.steps <= 0:
+        p.error(f"--steps must be > 0, got {args.steps}")
     cfgs = [method_config(args.task, args.method, s, BUDGET[args.task], {}) for s in range(args.seeds)]
     runs = BatchedRuns.build(cfgs)
     state, meta = ckpt.restore(os.path.join(args.out, METHODS[args.method][0]), runs.init(), cfgs[0],
                                runs=[c.to_dict() for c in cfgs])
     print(f"restored {meta['dir']}/{meta['step']}; device {jax.devices()[0].device_kind}", flush=True)
+    until = int(state.env_steps[0]) + args.steps
     trainer = runs.trainer
 
     def rollout(ts):  # the rollout of Trainer.iteration(ts), from the same agent state and key
@@ -59,7 +64,7 @@ def main() -> int:
 
     roll, one = jax.jit(jax.vmap(rollout)), jax.jit(jax.vmap(trainer.iteration))
     i = 0
-    while int(state.env_steps[0]) < args.until:
+    while int(state.env_steps[0]) < until:
         if i % args.report_every == 0:
             leaf_report(state.agent, f"iteration {i} agent")
             leaf_report(state.env_state, f"iteration {i} env state")
