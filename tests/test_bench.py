@@ -179,3 +179,21 @@ def test_brax_peer_learner_is_brax_sac_step_with_its_polyak_target():
     for got, want in zip(jax.tree_util.tree_leaves(target_q), jax.tree_util.tree_leaves(expect), strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
     assert float(log_alpha) != 0.0 and np.isfinite(float(log_alpha))
+
+
+def test_replay_fill_is_that_of_the_least_full_buffer():
+    """The loop bench times past a full replay: fill is read over every buffer of an agent's replay pytree (HIDIO's
+    step replay and its option ring), and the least full one decides."""
+    from hidio_jax import replay as rb
+
+    steps = rb.init({"x": jnp.zeros((2, 3))}, rows=4)
+    ring = rb.init_env_ring({"u": jnp.zeros((2, 1))}, rows=4, capacity=2)
+    assert loop.replay_fill(steps) == 0.0
+    steps = rb.insert(steps, {"x": jnp.ones((4, 2, 3))})
+    assert loop.replay_fill(steps) == 1.0
+    # one option in env 0, two in env 1: the ring is half full where it is emptiest
+    ring = rb.insert_masked(ring, {"u": jnp.ones((2, 2, 1))}, jnp.array([[1, 1], [0, 1]]))
+    assert loop.replay_fill((steps, ring)) == 0.5
+    ring = rb.insert_masked(ring, {"u": jnp.ones((1, 2, 1))}, jnp.array([[1, 1]]))
+    assert loop.replay_fill((steps, ring)) == 1.0
+    assert loop.replay_fill((rb.init({"x": jnp.zeros((2, 3))}, rows=4), ring)) == 0.0

@@ -10,6 +10,10 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
 
 - full: the training step as `make train` runs it, env steps/s over whole jitted chunks after the first; its
   compile seconds and XLA's memory figures for the program (arguments, temporaries) against the replay's bytes.
+  Timed past a full replay, as brax's is (its roll costs what it does only once its buffer is full, and our
+  gathers then span the whole ring): after the first chunk, collect-only chunks (the step without updates, on
+  the loop's own state) fill every buffer of the agent. `replay_fill` in each row is how full the least full one
+  was when timing began (1.0; `--no-fill` skips this, for a quick look, and the row says how full it was).
 - the split, from variants that leave parts out, each timed alone on the same state:
   collect = the step with no updates (acting, physics, autoreset, the replay insert);
   insert = the ring write alone; sample = the replay gathers of u updates alone; learner = u updates alone
@@ -46,6 +50,7 @@ from experiments.bench.learner import time_scanned
 from experiments.bench.sac_vs_brax import brax_sac
 from hidio_jax import config as config_lib
 from hidio_jax import parallel
+from hidio_jax import replay as rb
 from hidio_jax.experiment import build
 from hidio_jax.loop import run_updates
 from hidio_jax.replay import nbytes
@@ -105,16 +110,43 @@ def compile_chunk(trainer, state):
     return compiled, out
 
 
-def warm_and_time(trainer, seconds: float):
-    """A fresh run of `trainer`: compiled, one chunk (warm-up and first updates), then timed chunks."""
+def replay_fill(replay) -> float:
+    """How full the least full of the agent's buffers is, 0..1: a Replay's rows, an EnvRing's capacity per env
+    (HIDIO's option ring)."""
+    nodes = jax.tree_util.tree_leaves(replay, is_leaf=lambda x: isinstance(x, (rb.Replay, rb.EnvRing)))
+    fills = [int(n.size) / n.rows if isinstance(n, rb.Replay) else int(n.size.min()) / int(n.capacity)
+             for n in nodes if isinstance(n, (rb.Replay, rb.EnvRing))]
+    return min(fills)
+
+
+def fill_replay(collect_chunk, state):
+    """Collect-only chunks on the loop's own state until every buffer of its agent is full."""
+    while replay_fill(state.replay) < 1.0:
+        state, _ = collect_chunk(state)
+    return state
+
+
+def warm_and_time(trainer, seconds: float, collect=None):
+    """A fresh run of `trainer`: compiled, one chunk (warm-up and first updates), then, given `collect` (the same
+    loop without updates), collect-only chunks until its replay is full, then timed chunks."""
     state = trainer.init(jax.random.PRNGKey(0))
     chunk, info = compile_chunk(trainer, state)
     t0 = time.perf_counter()
     state, _ = chunk(state)
     jax.block_until_ready(state.env_steps)
     info["first_chunk_s"] = time.perf_counter() - t0
+    if collect is not None:
+        t0 = time.perf_counter()
+        state = fill_replay(collect.chunk, state)
+        info["fill_s"] = time.perf_counter() - t0
+    info["replay_fill"] = replay_fill(state.replay)
     sps, step_s, state = time_chunks(chunk, state, seconds)
     return {**info, "env_steps_per_s": sps, "step_s": step_s}, state
+
+
+def without_updates(cfg):
+    """The same loop with no SGD steps: acting, physics, autoreset and the replay insert."""
+    return build(dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, updates_per_iteration=0)))
 
 
 def split(exp, state, updates: int, rollout: int) -> dict:
@@ -151,7 +183,8 @@ def split(exp, state, updates: int, rollout: int) -> dict:
 
 
 def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
-    rows, collect = [], None
+    rows = []
+    collect = {}  # rollout length -> the loop without updates (one program per length), and its step's seconds
     for ratio in args.ratios:
         updates, rollout = updates_and_rollout(ratio, num_envs, args.batch)
         cfg = loop_config(task, algo, num_envs, args.batch, ratio, args.replay, args.iterations, overrides,
@@ -160,21 +193,24 @@ def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
         row = {"task": task, "algo": algo, "num_envs": num_envs, "batch": args.batch,
                "replay_ratio": cfg.replay_ratio, "updates_per_iteration": updates, "rollout_length": rollout,
                "replay_size": cfg.loop.replay_size, "iterations_per_chunk": exp.trainer.scan_iterations}
-        timed, state = warm_and_time(exp.trainer, args.seconds)
+        if rollout not in collect:
+            collect[rollout] = {"exp": without_updates(cfg)}
+        c = collect[rollout]
+        timed, state = warm_and_time(exp.trainer, args.seconds, None if args.no_fill else c["exp"].trainer)
         row.update(timed, replay_bytes=nbytes(state.replay))
         if not args.no_split:
-            if collect is None or collect[0] != rollout:  # the step without updates: a program per rollout length
-                cexp = build(dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, updates_per_iteration=0)))
-                collect = (rollout, warm_and_time(cexp.trainer, args.seconds / 2)[0]["step_s"])
+            if "step_s" not in c:
+                c["step_s"] = warm_and_time(c["exp"].trainer, args.seconds / 2)[0]["step_s"]
             parts = split(exp, state, updates, rollout)
             learner = parts.get("learner_s", 0.0)
             step_s = row["step_s"]
-            row["split_s"] = {"physics": collect[1] - parts["insert_s"], "insert": parts["insert_s"],
+            row["split_s"] = {"physics": c["step_s"] - parts["insert_s"], "insert": parts["insert_s"],
                               "sample": parts.get("sample_s", 0.0), "updates": learner - parts.get("sample_s", 0.0),
-                              "overhead": step_s - collect[1] - learner}
+                              "overhead": step_s - c["step_s"] - learner}
             row["replay_share"] = (parts["insert_s"] + parts.get("sample_s", 0.0)) / step_s
         if args.mesh is not None and abs(args.mesh - cfg.replay_ratio) < 1e-9:
-            row["mesh1_env_steps_per_s"] = warm_and_time(with_mesh(exp), args.seconds)[0]["env_steps_per_s"]
+            row["mesh1_env_steps_per_s"] = warm_and_time(
+                with_mesh(exp), args.seconds, None if args.no_fill else with_mesh(c["exp"]))[0]["env_steps_per_s"]
             row["mesh1_over_plain"] = row["mesh1_env_steps_per_s"] / row["env_steps_per_s"]
         print(_row_line(row), flush=True)
         rows.append(row)
@@ -253,6 +289,8 @@ def main(argv=None):
                    help="also the 1-device mesh path at this ratio (issue #9)")
     p.add_argument("--raw", action="store_true", help="also the raw env throughput at --num-envs")
     p.add_argument("--no-split", action="store_true", help="only the full step (and --mesh): no time split")
+    p.add_argument("--no-fill", action="store_true",
+                   help="time our loops from the first chunk on, not past a full replay (rows record replay_fill)")
     p.add_argument("--seconds", type=float, default=4.0, help="time whole chunks for at least this long")
     p.add_argument("--iterations", type=int, default=32, help="iterations scanned per jitted chunk")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
