@@ -20,12 +20,16 @@ def versions() -> dict:
     return out
 
 
-def write_json_atomic(path: str, payload) -> None:
+def write_text_atomic(path: str, text: str) -> None:
     # A temporary file of this process's own: another writer of the same path cannot rename it away mid-write.
     tmp = f"{path}.{os.getpid()}.tmp"
     with open(tmp, "w") as f:
-        json.dump(payload, f, indent=2)
+        f.write(text)
     os.replace(tmp, path)
+
+
+def write_json_atomic(path: str, payload) -> None:
+    write_text_atomic(path, json.dumps(payload, indent=2))
 
 
 def is_primary() -> bool:

@@ -191,3 +191,34 @@ def test_a_task_variant_is_trained_as_asked_and_its_table_kept_out_of_the_papers
     with pytest.raises(SystemExit):
         driver.main("kick_ball", [*args, "--env-set", "shapin=1.0"])
     assert "unknown env override 'shapin' for KickBallConfig; valid: [" in capsys.readouterr().err
+
+
+def test_the_readme_shows_the_glance_table_of_reproduction_json():
+    """The README's table is the one experiments/results/reproduction.json gives (summarize rewrites both; a
+    results change committed without its README fails here)."""
+    text = open(driver.README).read()
+    start, end = text.index(driver.GLANCE_BEGIN) + len(driver.GLANCE_BEGIN), text.index(driver.GLANCE_END)
+    table = json.load(open(os.path.join(driver.RESULTS, "reproduction.json")))
+    assert text[start:end] == "\n" + driver.glance(table)
+
+
+def test_the_glance_table_bolds_hidio_at_its_target_and_says_what_was_not_run(tmp_path):
+    row = {"success_std": 0.01, "wall_clock_s": 600.0, "card": "H100", "physics": "10 ms x 2",
+           "normalize_observations": True, "target": 0.95}
+    table = {"reacher": {"hidio_action": {**row, "success_mean": 0.96},
+                         "hidio_state_diff": {**row, "success_mean": 0.94, "wall_clock_s": 660.0},
+                         "sac": {**row, "success_mean": 0.97, "wall_clock_s": 60.0}}}
+    header, _, line = [[c.strip() for c in row.strip("|").split("|")] for row in driver.glance(table).splitlines()]
+    cell = dict(zip(header, line, strict=True))
+    assert cell["hidio_action"] == "**0.96 +- 0.01**" and cell["hidio_state_diff"] == "0.94 +- 0.01"
+    assert cell["sac"] == "0.97 +- 0.01"  # a baseline is never bolded: the target is HIDIO's
+    assert cell["hidio_state_action"] == cell["sac_actrepeat"] == "not run"
+    assert cell["budget"] == "3M" and cell["setting"] == "10 ms x 2, normalised"
+    assert cell["HIDIO group: wall-clock, card"] == "11.0 min, H100"  # the group's slowest member
+    # The README's block is rewritten between its markers, the rest kept; a file without them is left alone.
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{driver.GLANCE_BEGIN}\nold table\n{driver.GLANCE_END}\nrest\n")
+    assert driver.update_readme(table, str(readme))
+    assert readme.read_text() == f"intro\n{driver.GLANCE_BEGIN}\n{driver.glance(table)}{driver.GLANCE_END}\nrest\n"
+    readme.write_text("no markers\n")
+    assert not driver.update_readme(table, str(readme)) and readme.read_text() == "no markers\n"

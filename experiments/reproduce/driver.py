@@ -10,7 +10,8 @@ call. Then it writes, from every run's metrics.jsonl:
   <out>/curves.png and curves.json: eval success and return per method, mean and std over the finished seeds;
   experiments/results/reproduction.json: {task: {method: {success_mean, success_std, seeds, env_steps,
       wall_clock_s, card}}}, the final deterministic evaluation of the runs that reached the budget;
-  experiments/results/REPRODUCTION.md: that table beside the paper's figures.
+  experiments/results/REPRODUCTION.md: that table beside the paper's figures, under a glance table (task x method),
+      which also goes between the README's two markers (GLANCE_BEGIN, GLANCE_END).
 The per-task scripts beside this file (pusher.py, reacher.py, goal_task.py, kick_ball.py) call `main`.
 """
 
@@ -28,7 +29,7 @@ from experiments import curves
 from experiments.bench.common import RESULTS
 from hidio_jax import checkpoint as ckpt
 from hidio_jax import config as config_lib
-from hidio_jax.run_log import last_record, read_records, write_json_atomic
+from hidio_jax.run_log import last_record, read_records, write_json_atomic, write_text_atomic
 
 # method -> (algo, overrides)
 METHODS = {
@@ -46,6 +47,9 @@ PAPER = {"reacher": "HIDIO solves it; SAC, SAC+ActRepeat fail",
          "pusher": "HIDIO (StateAction, Action, StateDiff) nearly 100%; SAC, SAC+ActRepeat fail",
          "goal_task": "HIDIO 60-80%; SAC, SAC+ActRepeat fail",
          "kick_ball": "HIDIO 30-40%; SAC, SAC+ActRepeat fail"}
+# The README's copy of the glance table sits between these two lines; summarize() rewrites it with the paper's table.
+README = os.path.abspath(os.path.join(os.path.dirname(os.path.dirname(RESULTS)), "README.md"))
+GLANCE_BEGIN, GLANCE_END = "<!-- reproduction table: begin -->", "<!-- reproduction table: end -->"
 
 
 def method_config(task: str, method: str, seed: int, steps: int, overrides: dict,
@@ -204,9 +208,52 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
         table[task] = {**table.get(task, {}), **row}
         os.makedirs(results_dir, exist_ok=True)
         write_json_atomic(path, table)
-        with open(os.path.join(results_dir, "REPRODUCTION.md"), "w") as f:
-            f.write(markdown(table))
+        write_text_atomic(os.path.join(results_dir, "REPRODUCTION.md"), markdown(table))
+        if os.path.abspath(results_dir) == os.path.join(os.path.dirname(README), "experiments", "results"):
+            update_readme(table)  # the paper's table, the repository's own: never a test's or a variant's
     return row
+
+
+def glance(table: dict) -> str:
+    """One row per task, one column per method: the final success (mean +- std over seeds), bold where HIDIO
+    reaches the target, 'not run' where no run of it reached the budget; then the settings (physics step,
+    observation) and the HIDIO group's wall-clock (its 3 features x seeds in one program) and card."""
+    lines = ["| task | budget | the paper | " + " | ".join(METHODS) + " | setting | HIDIO group: wall-clock, card |",
+             "|---|---|---|" + "---|" * len(METHODS) + "---|---|"]
+    tasks = [t for t in BUDGET if t in table] + [t for t in table if t not in BUDGET]
+    for task in tasks:
+        rows = table[task]
+        cells = []
+        for method in METHODS:
+            r = rows.get(method)
+            if r is None:
+                cells.append("not run")
+                continue
+            cell = f"{r['success_mean']:.2f} +- {r['success_std']:.2f}"
+            met = METHODS[method][0] == "hidio" and r["success_mean"] >= r.get("target", TARGET.get(task, 1.0))
+            cells.append(f"**{cell}**" if met else cell)
+        obs = {r.get("physics", "?") + (", normalised" if r.get("normalize_observations") else ", raw"): 0
+               for r in rows.values()}
+        hidio = [r for m, r in rows.items() if METHODS.get(m, ("",))[0] == "hidio"]
+        group = (f"{max(r['wall_clock_s'] for r in hidio) / 60:.1f} min, "
+                 f"{', '.join(dict.fromkeys(r['card'] for r in hidio))}") if hidio else "-"
+        budget = f"{BUDGET[task] / 1e6:.0f}M" if task in BUDGET else "?"
+        labels = dict.fromkeys(task_label(task, r.get("env_overrides", {})) for r in rows.values())
+        lines.append(f"| {', '.join(labels)} | {budget} | {PAPER.get(task, '')} | " + " | ".join(cells) +
+                     f" | {'; '.join(obs)} | {group} |")
+    return "\n".join(lines) + "\n"
+
+
+def update_readme(table: dict, path: str = README) -> bool:
+    """Put the glance table of `table` between the README's markers; False (nothing written) where it has none."""
+    if not os.path.isfile(path):
+        return False
+    text = open(path).read()
+    start, end = text.find(GLANCE_BEGIN), text.find(GLANCE_END)
+    if start < 0 or end < start:
+        return False
+    write_text_atomic(path, text[:start + len(GLANCE_BEGIN)] + "\n" + glance(table) + text[end:])
+    return True
 
 
 def time_to_target(run_dirs: list[str], target: float) -> dict:
@@ -238,6 +285,7 @@ def markdown(table: dict) -> str:
              "first evaluation where it did, in env steps and the group's training wall-clock (compile included).", "",
              "A variant of a task (--env-set, e.g. KickBall's shaping) is never a row here: its table is written to",
              "its own --out directory, and its task column names the change (README, 'Reproducing the paper').", "",
+             "At a glance (bold: HIDIO at or above the target; the full rows below):", "", glance(table),
              "| task | method | obs | physics | success | seeds | env steps | wall-clock | target | reached | card | "
              "the paper |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
