@@ -57,11 +57,11 @@ class TaskConfig:
     # on an H100 Pusher ran at 1.065x at 4096 envs, GoalTask and KickBall not measured yet there
     # (experiments/bench/envs.py --solver-loops).
     fixed_solver_loop: bool = False
-    # What the time limit means. None (ENVS.md): a truncation, bootstrapped from the last observation. A number:
-    # a failure, the episode terminated (no bootstrap) with this reward added on its last step, as SocialRobot's
-    # sparse GoalTask and KickingBallTask would end one at their own time limit (reward -1, done), which the
-    # reference's configs set a million steps out, leaving the end to a truncating wrapper (README, KickBall).
-    # A departure, for finding out why KickBall falls short.
+    # What the time limit means. None (ENVS.md): a truncation, bootstrapped from the last observation. A number: a
+    # failure, the episode terminated (no bootstrap) with this reward added on its last step, as SocialRobot's sparse
+    # GoalTask and KickingBallTask would end one at their own time limit (reward -1, done), which the reference's
+    # configs set a million steps out, leaving the end to a truncating wrapper (experiments/results/KICKBALL.md). A
+    # departure, for finding out why KickBall falls short.
     timeout_reward: float | None = None
 
     def validate(self) -> None:

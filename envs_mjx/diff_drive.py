@@ -32,9 +32,9 @@ class DiffDriveConfig(TaskConfig):
     ls_iterations: int = 4
     max_wheel_speed: float = 30.0  # rad/s at |action| = 1, the original velocity controller's limit
     # 0 (ENVS.md, the paper's appendix): an action is the wheels' speed, reached within the step. A time constant
-    # tau > 0 (seconds): a departure, for finding out why KickBall falls short (README, KickBall). The reference's
-    # Pioneer is torque-driven (SocialRobot's `use_pid: false`): it speeds up over several steps and drifts. Here
-    # the wheels' speed then follows the action through a first-order lag, as a wheel under a torque against
+    # tau > 0 (seconds): a departure, for finding out why KickBall falls short (experiments/results/KICKBALL.md). The
+    # reference's Pioneer is torque-driven (SocialRobot's `use_pid: false`): it speeds up over several steps and drifts.
+    # Here the wheels' speed then follows the action through a first-order lag, as a wheel under a torque against
     # viscous friction does: w <- w + (1 - exp(-dt / tau)) (action * max_wheel_speed - w).
     drive_time_constant: float = 0.0
     wheel_radius: float = 0.11

@@ -26,8 +26,9 @@ PARKED_AT = (100.0, 100.0)
 class KickBallConfig(DiffDriveConfig):
     episode_length: int = 200
     # The model holds 3 (ENVS.md, the paper's appendix). Fewer parks the rest far outside the arena, where nothing
-    # touches them and their penalty never applies: a departure, for finding out why KickBall falls short (README,
-    # KickBall). The reference code's KickingBallTask places none, and KickBall's observation never shows them.
+    # touches them and their penalty never applies: a departure, for finding out why KickBall falls short
+    # (experiments/results/KICKBALL.md). The reference code's KickingBallTask places none, and KickBall's observation
+    # never shows them.
     num_distractors: int = 3
     placement_radius: float = 2.0  # distractors at rho ~ U(0, 2) around the agent
     ball_half_extent: float = 1.0  # ball uniform in [-1, 1]^2 ...
@@ -36,8 +37,8 @@ class KickBallConfig(DiffDriveConfig):
     ball_min_agent_distance: float = 0.5
     gate_x: float = -5.0
     gate_half_width: float = 1.0
-    # The observation's layout, always the same 30 slots. "world": ENVS.md's, the paper's (absolute poses). The
-    # others are departures, for finding out why KickBall falls short (README, KickBall), each a function of the
+    # The observation's layout, always the same 30 slots. "world": ENVS.md's, the paper's (absolute poses). The others
+    # are departures, for finding out why KickBall falls short (experiments/results/KICKBALL.md), each a function of the
     # world-frame state:
     # - "world_sincos": the heading slots (roll, pitch, yaw) hold (sin yaw, cos yaw, 0). The wrapped yaw jumps by
     #   2 pi where the robot faces -x, the way to the gate; roll and pitch are always 0 for the planar base.
@@ -50,11 +51,11 @@ class KickBallConfig(DiffDriveConfig):
     # when the reward says which way to go? Success and its metric are unchanged.
     shaping: float = 0.0
     # Viscous drag on the ball's motion in the plane, N s/m (the x and y dofs of its free joint). 0 (the default):
-    # ENVS.md's ball, whose floor contact has sliding friction only, so once kicked it rolls on at the same speed
-    # and leaves by the side with no wall in 1 random episode in 5 (README, KickBall). Rolling, the ball moves
-    # as m + I / r^2 = 0.21 kg: 0.21 stops it with a 1 s time constant (random actions' goals: 2.7% -> 0.6%, the
-    # scripted controller's 69% -> 79%). A departure, for finding out why KickBall falls short; a value, not a
-    # branch, so the physics program is the same.
+    # ENVS.md's ball, whose floor contact has sliding friction only, so once kicked it rolls on at the same speed and
+    # leaves by the side with no wall in 1 random episode in 5 (experiments/results/KICKBALL.md). Rolling, the ball
+    # moves as m + I / r^2 = 0.21 kg: 0.21 stops it with a 1 s time constant (random actions' goals: 2.7% -> 0.6%, the
+    # scripted controller's 69% -> 79%). A departure, for finding out why KickBall falls short; a value, not a branch,
+    # so the physics program is the same.
     ball_damping: float = 0.0
     # The ball's moment of inertia about its centre, kg m^2, the same about every axis. 0 (the default): MuJoCo's
     # solid sphere from the geom, 2/5 m r^2 = 0.000968, ENVS.md's ball. The reference's (SocialRobot's
