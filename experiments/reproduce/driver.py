@@ -47,8 +47,11 @@ PAPER = {"reacher": "HIDIO solves it; SAC, SAC+ActRepeat fail",
          "pusher": "HIDIO (StateAction, Action, StateDiff) nearly 100%; SAC, SAC+ActRepeat fail",
          "goal_task": "HIDIO 60-80%; SAC, SAC+ActRepeat fail",
          "kick_ball": "HIDIO 30-40%; SAC, SAC+ActRepeat fail"}
-# The README's copy of the glance table sits between these two lines; summarize() rewrites it with the paper's table.
-README = os.path.abspath(os.path.join(os.path.dirname(os.path.dirname(RESULTS)), "README.md"))
+# The README's copy of the glance table sits between these two lines; summarize() rewrites it with the paper's table,
+# the one written to this repository's own results folder (PAPER_RESULTS: fixed here, so that neither a test that
+# points RESULTS elsewhere nor a variant's --out reaches the README).
+PAPER_RESULTS = os.path.abspath(RESULTS)
+README = os.path.join(os.path.dirname(os.path.dirname(PAPER_RESULTS)), "README.md")
 GLANCE_BEGIN, GLANCE_END = "<!-- reproduction table: begin -->", "<!-- reproduction table: end -->"
 
 
@@ -209,8 +212,8 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
         os.makedirs(results_dir, exist_ok=True)
         write_json_atomic(path, table)
         write_text_atomic(os.path.join(results_dir, "REPRODUCTION.md"), markdown(table))
-        if os.path.abspath(results_dir) == os.path.join(os.path.dirname(README), "experiments", "results"):
-            update_readme(table)  # the paper's table, the repository's own: never a test's or a variant's
+        if os.path.abspath(results_dir) == PAPER_RESULTS:
+            update_readme(table)
     return row
 
 
@@ -232,8 +235,8 @@ def glance(table: dict) -> str:
             cell = f"{r['success_mean']:.2f} +- {r['success_std']:.2f}"
             met = METHODS[method][0] == "hidio" and r["success_mean"] >= r.get("target", TARGET.get(task, 1.0))
             cells.append(f"**{cell}**" if met else cell)
-        obs = {r.get("physics", "?") + (", normalised" if r.get("normalize_observations") else ", raw"): 0
-               for r in rows.values()}
+        obs = dict.fromkeys(f"{r.get('physics', '?')}, {'normalised' if r.get('normalize_observations') else 'raw'}"
+                            for r in rows.values())
         hidio = [r for m, r in rows.items() if METHODS.get(m, ("",))[0] == "hidio"]
         group = (f"{max(r['wall_clock_s'] for r in hidio) / 60:.1f} min, "
                  f"{', '.join(dict.fromkeys(r['card'] for r in hidio))}") if hidio else "-"
