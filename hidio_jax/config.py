@@ -284,7 +284,8 @@ PAPER: dict[str, dict[str, Any]] = {
 # schedule, in a quarter of the sequential physics steps. At the 12.5 ms step MJX is latency-bound at these batches
 # (0.75 ms per physics step at 96 envs on an H200): by two GoalTask SAC runs on different days (25 ms and 12.5 ms
 # steps, H100), 32 x 100 spent about 80% of its GPU time on physics, and HIDIO's 9 runs would have needed about
-# 25 minutes, more than one session's GPU time. The speed of 128 x 25 on a GPU is not measured yet.
+# 25 minutes, more than one session's GPU time. At 128 x 25 GoalTask's SAC group made 13.4-15.5K env steps/s per
+# run on one H100 (2026-12-22), 3.1x the 32 x 100 layout (BENCHMARKS.md, "Batched runs").
 ONE_GPU: dict[str, dict[str, Any]] = {
     "pusher": {"loop.num_envs": 256},
     "reacher": {"loop.num_envs": 256},

@@ -215,6 +215,10 @@ def test_the_glance_table_bolds_hidio_at_its_target_and_says_what_was_not_run(tm
     assert cell["hidio_state_action"] == cell["sac_actrepeat"] == "not run"
     assert cell["budget"] == "3M" and cell["setting"] == "10 ms x 2, normalised"
     assert cell["HIDIO group: wall-clock, card"] == "11.0 min, H100"  # the group's slowest member
+    table["reacher"]["sac"] = {**table["reacher"]["sac"], "physics": "5 ms x 4", "normalize_observations": False}
+    header, _, line = [[c.strip() for c in row.strip("|").split("|")] for row in driver.glance(table).splitlines()]
+    assert dict(zip(header, line, strict=True))["setting"] == (
+        "10 ms x 2, normalised (hidio_action, hidio_state_diff); 5 ms x 4, raw (sac)")
     # The README's block is rewritten between its markers, the rest kept; a file without them is left alone.
     readme = tmp_path / "README.md"
     readme.write_text(f"intro\n{driver.GLANCE_BEGIN}\nold table\n{driver.GLANCE_END}\nrest\n")

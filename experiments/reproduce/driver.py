@@ -220,7 +220,8 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
 def glance(table: dict) -> str:
     """One row per task, one column per method: the final success (mean +- std over seeds), bold where HIDIO
     reaches the target, 'not run' where no run of it reached the budget; then the settings (physics step,
-    observation) and the HIDIO group's wall-clock (its 3 features x seeds in one program) and card."""
+    observation; each with its methods where they differ) and the HIDIO group's wall-clock (its 3 features x
+    seeds in one program) and card."""
     lines = ["| task | budget | the paper | " + " | ".join(METHODS) + " | setting | HIDIO group: wall-clock, card |",
              "|---|---|---|" + "---|" * len(METHODS) + "---|---|"]
     tasks = [t for t in BUDGET if t in table] + [t for t in table if t not in BUDGET]
@@ -235,15 +236,20 @@ def glance(table: dict) -> str:
             cell = f"{r['success_mean']:.2f} +- {r['success_std']:.2f}"
             met = METHODS[method][0] == "hidio" and r["success_mean"] >= r.get("target", TARGET.get(task, 1.0))
             cells.append(f"**{cell}**" if met else cell)
-        obs = dict.fromkeys(f"{r.get('physics', '?')}, {'normalised' if r.get('normalize_observations') else 'raw'}"
-                            for r in rows.values())
+        settings: dict[str, list[str]] = {}
+        for method, r in rows.items():
+            setting = f"{r.get('physics', '?')}, {'normalised' if r.get('normalize_observations') else 'raw'}"
+            settings.setdefault(setting, []).append(method)
+        # Methods run under different settings are named with theirs, so that a row never reads as like for like.
+        setting = next(iter(settings)) if len(settings) == 1 else "; ".join(
+            f"{s} ({', '.join(ms)})" for s, ms in settings.items())
         hidio = [r for m, r in rows.items() if METHODS.get(m, ("",))[0] == "hidio"]
         group = (f"{max(r['wall_clock_s'] for r in hidio) / 60:.1f} min, "
                  f"{', '.join(dict.fromkeys(r['card'] for r in hidio))}") if hidio else "-"
         budget = f"{BUDGET[task] / 1e6:.0f}M" if task in BUDGET else "?"
         labels = dict.fromkeys(task_label(task, r.get("env_overrides", {})) for r in rows.values())
         lines.append(f"| {', '.join(labels)} | {budget} | {PAPER.get(task, '')} | " + " | ".join(cells) +
-                     f" | {'; '.join(obs)} | {group} |")
+                     f" | {setting} | {group} |")
     return "\n".join(lines) + "\n"
 
 
