@@ -202,22 +202,26 @@ def test_the_readme_shows_the_glance_table_of_reproduction_json():
     assert text[start:end] == "\n" + driver.glance(table)
 
 
+def glance_cells(table: dict) -> dict:
+    """The glance table's one task row, as header -> cell."""
+    header, _, line = [[c.strip() for c in row.strip("|").split("|")] for row in driver.glance(table).splitlines()]
+    return dict(zip(header, line, strict=True))
+
+
 def test_the_glance_table_bolds_hidio_at_its_target_and_says_what_was_not_run(tmp_path):
     row = {"success_std": 0.01, "wall_clock_s": 600.0, "card": "H100", "physics": "10 ms x 2",
            "normalize_observations": True, "target": 0.95}
     table = {"reacher": {"hidio_action": {**row, "success_mean": 0.96},
                          "hidio_state_diff": {**row, "success_mean": 0.94, "wall_clock_s": 660.0},
                          "sac": {**row, "success_mean": 0.97, "wall_clock_s": 60.0}}}
-    header, _, line = [[c.strip() for c in row.strip("|").split("|")] for row in driver.glance(table).splitlines()]
-    cell = dict(zip(header, line, strict=True))
+    cell = glance_cells(table)
     assert cell["hidio_action"] == "**0.96 +- 0.01**" and cell["hidio_state_diff"] == "0.94 +- 0.01"
     assert cell["sac"] == "0.97 +- 0.01"  # a baseline is never bolded: the target is HIDIO's
     assert cell["hidio_state_action"] == cell["sac_actrepeat"] == "not run"
     assert cell["budget"] == "3M" and cell["setting"] == "10 ms x 2, normalised"
     assert cell["HIDIO group: wall-clock, card"] == "11.0 min, H100"  # the group's slowest member
     table["reacher"]["sac"] = {**table["reacher"]["sac"], "physics": "5 ms x 4", "normalize_observations": False}
-    header, _, line = [[c.strip() for c in row.strip("|").split("|")] for row in driver.glance(table).splitlines()]
-    assert dict(zip(header, line, strict=True))["setting"] == (
+    assert glance_cells(table)["setting"] == (
         "10 ms x 2, normalised (hidio_action, hidio_state_diff); 5 ms x 4, raw (sac)")
     # The README's block is rewritten between its markers, the rest kept; a file without them is left alone.
     readme = tmp_path / "README.md"

@@ -238,8 +238,8 @@ def glance(table: dict) -> str:
             cells.append(f"**{cell}**" if met else cell)
         settings: dict[str, list[str]] = {}
         for method, r in rows.items():
-            setting = f"{r.get('physics', '?')}, {'normalised' if r.get('normalize_observations') else 'raw'}"
-            settings.setdefault(setting, []).append(method)
+            key = f"{r.get('physics', '?')}, {'normalised' if r.get('normalize_observations') else 'raw'}"
+            settings.setdefault(key, []).append(method)
         # Methods run under different settings are named with theirs, so that a row never reads as like for like.
         setting = next(iter(settings)) if len(settings) == 1 else "; ".join(
             f"{s} ({', '.join(ms)})" for s, ms in settings.items())
