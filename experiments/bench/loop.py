@@ -20,9 +20,10 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
   (gathers included). physics = collect - insert, updates = learner - sample, overhead = full - collect - learner.
 - `--mesh`: the same step through the multi-device code path on a 1-device mesh (issue #9: no slowdown).
 - raw: random actions through the batch env, jit(scan(step)) (experiments/bench/envs.py), the ceiling.
-- `--brax`: brax's SAC trainer on the same env, envs, batch, updates per env step, nets and replay, run past the
-  point where its replay is full (its insert then rolls the whole buffer every step); its own 'training/sps' of
-  the last epoch, a shim for the removed jax.device_put_replicated installed in the benchmark only.
+- `--brax`: brax's SAC trainer on the same env, envs, batch, updates per env step, nets, replay and observation
+  normalisation (our SAC config's `sac.normalize_observations`, `--set` included), run past the point where its
+  replay is full (its insert then rolls the whole buffer every step); its own 'training/sps' of the last epoch, a
+  shim for the removed jax.device_put_replicated installed in the benchmark only.
 
 `--env-set` builds every loop of the command (ours, brax's, raw) on the task with those config fields, e.g.
 `--env-set fixed_solver_loop=true`; its rows are keyed `task[field=value]`, beside the default task's.
@@ -349,8 +350,10 @@ def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tupl
                       f"not an integer: skipped", flush=True)
                 continue
             steps = 2 * args.replay + 8 * num_envs * 8  # well past a full replay, for the last epoch
+            ours = loop_config(task, "sac", num_envs, args.batch, ratio, args.replay, args.iterations, overrides,
+                               args.env_overrides)
             b = brax_sac(task, num_envs, args.batch, updates, args.replay, 2 * num_envs, steps,
-                         env_overrides=args.env_overrides)
+                         env_overrides=args.env_overrides, normalize_observations=ours.sac.normalize_observations)
             b.update({"replay_ratio": ratio, "num_timesteps": steps, "episode_length": env.episode_length})
             record("brax_sac", ratio, b)
             table.append(("brax_sac", num_envs, ratio, b["env_steps_per_s"]))

@@ -91,7 +91,7 @@ def _busy(intervals: list[tuple[float, float]]) -> float:
     return total
 
 
-def summarise(events: list[dict], per: float, unit: str, top: int = 15) -> dict:
+def summarise(events: list[dict], per: float, unit: str, top: int = 60) -> dict:
     """Device time per `unit` (events / per): span, busy, idle share, kernels, by kind and the top ops."""
     if not events:
         raise ValueError("the trace holds no device events (is the profiler's device tracer, CUPTI, present?)")
@@ -153,7 +153,7 @@ def profile_loop(task, algo, num_envs, batch, ratio, overrides) -> dict:
     return summarise(events, steps, "env step")
 
 
-def profile_brax(task, num_envs, batch, ratio) -> dict:
+def profile_brax(task, num_envs, batch, ratio, overrides) -> dict:
     from experiments.bench.sac_vs_brax import brax_sac
 
     updates, rollout = loop_bench.updates_and_rollout(ratio, num_envs, batch)
@@ -171,7 +171,9 @@ def profile_brax(task, num_envs, batch, ratio) -> dict:
             jax.profiler.stop_trace()
             steps.append(calls[2] - calls[1])
 
-    brax_sac(task, num_envs, batch, updates, replay, 2 * num_envs, 2 * replay + 8 * num_envs * 8, hook=hook)
+    ours = loop_bench.loop_config(task, "sac", num_envs, batch, ratio, replay, 8, overrides)
+    brax_sac(task, num_envs, batch, updates, replay, 2 * num_envs, 2 * replay + 8 * num_envs * 8, hook=hook,
+             normalize_observations=ours.sac.normalize_observations)
     if not steps:
         raise RuntimeError(f"brax made {len(calls)} progress calls; 3 are needed to trace an epoch")
     events = device_events(load_trace(d))
@@ -218,7 +220,7 @@ def main(argv=None):
         elif what == "loop":
             s = profile_loop(task, algo, args.num_envs, args.batch, args.ratio, overrides)
         else:
-            s = profile_brax(task, args.num_envs, args.batch, args.ratio)
+            s = profile_brax(task, args.num_envs, args.batch, args.ratio, overrides)
         key = f"{task}/{what}/{algo}/{args.num_envs}envs/batch{args.batch}" + (
             "" if what == "learner" else f"/ratio{args.ratio:g}")
         out["rows"][key] = {**s, "command": command, "overrides": {k: str(v) for k, v in overrides.items()}}

@@ -59,9 +59,12 @@ def ours(task, algo, num_envs, batch, updates, replay, warmup, measure_steps) ->
             "replay_ratio": cfg.replay_ratio}
 
 
-def brax_sac(task, num_envs, batch, updates, replay, warmup, steps, hook=None, env_overrides=None) -> dict:
+def brax_sac(task, num_envs, batch, updates, replay, warmup, steps, hook=None, env_overrides=None,
+             normalize_observations=False) -> dict:
     """brax's SAC trainer on our env (built with `env_overrides`); `hook(step, metrics)`, if given, after each of its
-    progress calls."""
+    progress calls. `normalize_observations`: brax's own switch, set as our loop's config has it so that both sides
+    do the same work (brax updates its running statistics either way; with it on, its networks also read the
+    normalised observation, as ours do)."""
     install_brax_shim()
     import functools
 
@@ -82,10 +85,11 @@ def brax_sac(task, num_envs, batch, updates, replay, warmup, steps, hook=None, e
         num_eval_envs=num_envs, learning_rate=1e-4, discounting=0.99, batch_size=batch, num_evals=4,
         tau=0.005, min_replay_size=warmup, max_replay_size=replay, grad_updates_per_step=updates,
         network_factory=functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=(256, 256)),
-        progress_fn=progress, seed=0)
+        normalize_observations=normalize_observations, progress_fn=progress, seed=0)
     total = time.perf_counter() - t0
     sps = [m["training/sps"] for _, m in records if "training/sps" in m]
-    return {"env_steps_per_s": sps[-1], "sps_per_epoch": sps, "total_s": total}
+    return {"env_steps_per_s": sps[-1], "sps_per_epoch": sps, "total_s": total,
+            "normalize_observations": normalize_observations}
 
 
 def main(argv=None):
@@ -108,10 +112,11 @@ def main(argv=None):
            "command": " ".join(["python -m experiments.bench.sac_vs_brax", *(sys.argv[1:] if argv is None else argv)])}
     name = f"sac_vs_brax_{'gpu' if on_gpu() else 'cpu'}.json"
     measure = args.steps // 2
+    normalize = config_lib.experiment_config(task, "sac").sac.normalize_observations  # as `ours` runs it
     for label, fn in (("sac", lambda: ours(task, "sac", args.num_envs, args.batch, args.updates, args.replay,
                                             args.warmup, measure)),
                       ("brax_sac", lambda: brax_sac(task, args.num_envs, args.batch, args.updates, args.replay,
-                                                    args.warmup, args.steps)),
+                                                    args.warmup, args.steps, normalize_observations=normalize)),
                       ("hidio", lambda: ours(task, "hidio", args.num_envs, args.batch, args.updates, args.replay,
                                              args.warmup, measure))):
         if {"sac": "ours", "brax_sac": "brax", "hidio": "hidio"}[label] in skip:
