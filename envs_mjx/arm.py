@@ -19,6 +19,11 @@ class ArmConfig(TaskConfig):
     # Weight of a dense -distance reward term. 0 is the paper's sparse task; a dense variant (e.g. 1.0) makes a
     # cheap learning check for flat SAC.
     distance_reward: float = 0.0
+    # The solver loop as a scan (TaskConfig.fixed_solver_loop), on for the arms: the same physics, and on an H100
+    # the faster step, where the loop's GPU waits on the host for most of a step. Reacher, 1024 envs, 2026-12-22:
+    # the env alone 1.22x, our SAC loop 1.15x (BENCHMARKS.md); Pusher's env at 4096 envs 1.065x. On 2 CPU cores
+    # it costs 2-3%.
+    fixed_solver_loop: bool = True
 
 
 class ArmTask(MjxEnv):

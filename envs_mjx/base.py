@@ -53,9 +53,10 @@ class TaskConfig:
     eulerdamp: bool = False
     # The solver's `iterations` as a scan instead of mjx's while loop (envs_mjx/fixed_solver.py): the same result
     # and no host sync per solver iteration on a GPU, but every iteration runs even when all envs have converged.
-    # Off by default: on 2 CPU cores at 256 envs it ran GoalTask at 0.72x and KickBall at 0.67x (BENCHMARKS.md);
-    # on an H100 Pusher ran at 1.065x at 4096 envs, GoalTask and KickBall not measured yet there
-    # (experiments/bench/envs.py --solver-loops).
+    # On for the arms (envs_mjx/arm.py says why). Off here: on 2 CPU cores at 256 envs it ran GoalTask at 0.72x
+    # and KickBall at 0.67x, and GoalTask's env on an H200 at 96 envs at 0.81x (BENCHMARKS.md); KickBall's GPU
+    # figure is not measured (experiments/bench/envs.py --solver-loops). A run's checkpoint does not hold it
+    # against a resume (hidio_jax/checkpoint.py identity): it changes how a step is computed, not what.
     fixed_solver_loop: bool = False
     # What the time limit means. None (ENVS.md): a truncation, bootstrapped from the last observation. A number: a
     # failure, the episode terminated (no bootstrap) with this reward added on its last step, as SocialRobot's sparse

@@ -142,9 +142,16 @@ RUN_LENGTH_FIELDS = {"total_steps", "log_every", "iterations_per_call", "eval_ev
                      "checkpoint_every", "checkpoint_keep", "checkpoint_replay_max_mb", "checkpoint_replay_on_stop"}
 
 
+# Task fields that change how a step is computed, not what: the solver loop as a scan gives MJX's own loop's
+# physics (tests/test_envs.py), so a run saved under one resumes under the other (the arms' default changed).
+HOW_NOT_WHAT_ENV_FIELDS = {"fixed_solver_loop"}
+
+
 def identity(cfg_dict: dict) -> dict:
     """What a run computes: env_config stands for env_overrides (the same physics whichever defaults it came from)."""
     out = {k: v for k, v in cfg_dict.items() if k != "env_overrides"}
+    if isinstance(out.get("env_config"), dict):
+        out["env_config"] = {k: v for k, v in out["env_config"].items() if k not in HOW_NOT_WHAT_ENV_FIELDS}
     return {**out, "loop": {k: v for k, v in cfg_dict["loop"].items() if k not in RUN_LENGTH_FIELDS}}
 
 

@@ -88,6 +88,24 @@ def test_env_set_rows_stay_apart_from_the_default_tasks_in_the_headline():
     assert scan["sac_over_brax"] == pytest.approx(2.0)
 
 
+def test_set_rows_stay_apart_from_the_default_and_from_env_set_rows():
+    """A `--set` variant's rows (here the reset drawn on every step) once overwrote the default loop's of the same
+    env in the merged file: its key now names the overrides, and so does its headline row."""
+    key = loop.variant_key("reacher", {"fixed_solver_loop": True}, {"loop.reset_every_step": "true"})
+    assert key == "reacher[fixed_solver_loop=True]{loop.reset_every_step=true}"
+    assert loop.variant_key("reacher", {}, {}) == "reacher"
+    rows = {"reacher[fixed_solver_loop=True]/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 580.0},
+            f"{key}/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 420.0},
+            "reacher{sac.flat_optimizer=true}/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 470.0},
+            "reacher{sac.flat_optimizer=true}/1024envs/batch1024/brax_sac/ratio1": {"env_steps_per_s": 410.0}}
+    h = loop.headline({"card": "X", "date": "d", "jax": "j", "rows": rows})["rows"]
+    assert len(h) == 3 and all(r["task"] == "reacher" for r in h)
+    by = {(r.get("env_overrides"), r.get("overrides")): r for r in h}
+    assert by[("fixed_solver_loop=True", None)]["sac_env_steps_per_s"] == 580.0
+    assert by[("fixed_solver_loop=True", "loop.reset_every_step=true")]["sac_env_steps_per_s"] == 420.0
+    assert by[(None, "sac.flat_optimizer=true")]["sac_over_brax"] == pytest.approx(470.0 / 410.0)
+
+
 def test_rows_at_another_replay_size_stay_apart_and_name_it():
     """brax's insert rolls its whole buffer once full, so a loop's figure depends on the replay's size: rows
     measured with --replay N keep their own key and headline row, and rows of the default size say theirs."""

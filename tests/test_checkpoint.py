@@ -286,6 +286,21 @@ def test_a_saved_config_without_a_newer_field_compares_at_its_default():
     assert ckpt.config_differences(old, cfg.to_dict()) == [("loop.no_such_field", 1, None)]
 
 
+def test_the_solver_loop_as_a_scan_does_not_hold_a_resume_to_another_config():
+    """The arms' default turned the solver loop into a scan (the same physics): a run saved with MJX's own loop is
+    still this config, and so is one saved with the scan on a task whose default is the while loop."""
+    arm = config_lib.experiment_config("reacher", "sac")
+    assert arm.to_dict()["env_config"]["fixed_solver_loop"] is True  # the arms' default
+    saved = json.loads(json.dumps(arm.to_dict()))
+    saved["env_config"]["fixed_solver_loop"] = False
+    assert ckpt.config_differences(saved, arm.to_dict()) == []
+    assert dict(config_lib.from_dict(saved).env_overrides)["fixed_solver_loop"] is False  # it resumes as it trained
+    saved["env_config"]["timestep"] = 0.02  # what the physics is still counts
+    assert ckpt.config_differences(saved, arm.to_dict()) == [("env_config.timestep", 0.02, 0.01)]
+    gt = config_lib.experiment_config("goal_task", "sac", env_overrides={"fixed_solver_loop": True})
+    assert ckpt.config_differences(gt.to_dict(), config_lib.experiment_config("goal_task", "sac").to_dict()) == []
+
+
 def test_a_run_records_its_task_config_and_an_older_save_keeps_the_physics_of_its_day():
     """Since 2026-12-16 a saved config holds the whole task config; a save from before holds only env_overrides,
     over the defaults of its day, when GoalTask and KickBall stepped at 25 ms x 4 (now 12.5 ms x 8). Such a run

@@ -397,17 +397,22 @@ def test_ball_inertia_sets_the_speed_a_kicked_ball_rolls_on_at():
         envs_mjx.make("kick_ball", ball_inertia=-0.1)
 
 
-def test_the_fixed_loop_gives_mjx_own_physics():
-    # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do.
-    # MJX's own loop is test_envs' rollout, compiled once for both modules (tests/rollouts.py).
-    env = envs_mjx.make("goal_task")
+@pytest.mark.parametrize("name", ["goal_task", "reacher", "pusher"])
+def test_the_fixed_loop_gives_mjx_own_physics(name):
+    # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do;
+    # its default is MJX's own loop. The arms' default is the scan (envs_mjx/arm.py), so that their every other
+    # test steps it; the puck's contacts give Pusher's solver work. Each task's default is test_envs' rollout,
+    # compiled once for both modules (tests/rollouts.py); the other loop is compiled here.
+    env = envs_mjx.make(name)
+    assert env.config.fixed_solver_loop is (name != "goal_task")
     actions = jax.random.uniform(jax.random.PRNGKey(8), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
                                  maxval=1.0)
-    fixed = np.asarray(rollout("goal_task", jax.random.PRNGKey(7), actions, fixed_solver_loop=True)[2]["qpos"])
-    own = np.asarray(rollout("goal_task", jax.random.PRNGKey(7), actions)[2]["qpos"])
+    fixed = np.asarray(rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=True)[2]["qpos"])
+    own = np.asarray(rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=False)[2]["qpos"])
     assert np.all(np.isfinite(fixed))
-    assert np.abs(fixed[-1] - fixed[0]).max() > 0.05  # the robots moved
-    # two episodes of 16 envs (201 steps; 1e-5 held over 12 steps of 4 envs when first written, 0.0 over these)
+    assert np.abs(fixed[-1] - fixed[0]).max() > 0.05  # it moved
+    # two episodes of 16 envs (201 steps; GoalTask: 1e-5 held over 12 steps of 4 envs when first written, 0.0
+    # over these)
     np.testing.assert_allclose(fixed, own, rtol=0, atol=1e-5)
 
 

@@ -35,7 +35,7 @@ def test_no_while_loop_is_left_in_reset_or_step(name):
     assert count_primitives(fixed, "while") == 0
     assert count_primitives(fixed, "scan") > 0
     # The count sees mjx's own loop where it is left in: the check can fail.
-    own = jax.make_jaxpr(batch_rollout(envs_mjx.make(name)))(key)
+    own = jax.make_jaxpr(batch_rollout(envs_mjx.make(name, fixed_solver_loop=False)))(key)
     assert count_primitives(own, "while") == 2  # one in reset's forward, one in the substep's solve
 
 

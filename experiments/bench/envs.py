@@ -7,7 +7,8 @@ CPU default batches 1, 256, 4096; GPU 4096, 16384, 65536. Writes experiments/res
 physics steps/s, settings), then prints a table. `--solver-loops` also times each task and batch with the solver
 loop as a scan (`fixed_solver_loop=True`; envs_mjx/fixed_solver.py), and with the scan and the autoreset drawing
 resets on every step (`reset_every_step`: no conditional, so no host sync in the step at all), in the same
-command: the detail JSON gets their figures and their ratios to the default step.
+command: the detail JSON gets their figures and their ratios to the default step (the arms' default is the scan:
+for them the other row is MJX's own loop, `mjx_solver_loop`).
 """
 
 from __future__ import annotations
@@ -100,9 +101,14 @@ def main(argv=None):
         for b in batches:
             r = measure(task, b, args.steps)
             ratio = ""
-            if args.solver_loops:
-                r["scan_solver_loop"] = scan = measure(task, b, args.steps, fixed_solver_loop=True)
-                r["scan_over_while"] = scan["env_steps_per_s"] / r["env_steps_per_s"]
+            if args.solver_loops:  # the loop that is not the task's default, beside it (the arms' is the scan)
+                if envs_mjx.make(task).config.fixed_solver_loop:
+                    scan, own = dict(r), measure(task, b, args.steps, fixed_solver_loop=False)
+                    r["mjx_solver_loop"] = own
+                else:
+                    scan, own = measure(task, b, args.steps, fixed_solver_loop=True), r
+                r["scan_solver_loop"] = scan
+                r["scan_over_while"] = scan["env_steps_per_s"] / own["env_steps_per_s"]
                 r["no_host_sync"] = free = measure(task, b, args.steps, reset_every_step=True, fixed_solver_loop=True)
                 r["no_host_sync_over_default"] = free["env_steps_per_s"] / r["env_steps_per_s"]
                 ratio = (f"  solver loop as a scan {scan['env_steps_per_s']:12,.0f} ({r['scan_over_while']:.3f}x)"

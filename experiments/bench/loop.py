@@ -26,7 +26,9 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
   shim for the removed jax.device_put_replicated installed in the benchmark only.
 
 `--env-set` builds every loop of the command (ours, brax's, raw) on the task with those config fields, e.g.
-`--env-set fixed_solver_loop=true`; its rows are keyed `task[field=value]`, beside the default task's.
+`--env-set fixed_solver_loop=true`; its rows are keyed `task[field=value]`, beside the default task's. `--set`
+overrides our loops' config (brax follows only its observation normalisation); the command's rows, brax's and the
+raw env's included, are keyed `task{key=value}`, so that a variant never overwrites the default's rows.
 
 Results merge into experiments/results/loop_{cpu,gpu}.json (one entry per task, envs, batch, algo and ratio, so
 that several commands build one table) and the headline figures, from all of them, go to perf_{cpu,gpu}.json.
@@ -39,6 +41,7 @@ import dataclasses
 import fractions
 import json
 import os
+import re
 import sys
 import time
 
@@ -241,6 +244,17 @@ def merged(name: str, card: str) -> dict:
     return old
 
 
+# A row key's first part: the task, its `--env-set` fields in [] and the command's `--set` overrides in {}, each
+# where given, so that a variant's rows never overwrite the default's (or another variant's) in the merged file.
+VARIANT = re.compile(r"([^\[{]+)(?:\[([^\]]*)\])?(?:\{([^}]*)\})?")
+
+
+def variant_key(task: str, env_overrides: dict, overrides: dict) -> str:
+    env = ",".join(f"{k}={v}" for k, v in sorted(env_overrides.items()))
+    sets = ",".join(f"{k}={v}" for k, v in sorted(overrides.items()))
+    return task + (f"[{env}]" if env else "") + (f"{{{sets}}}" if sets else "")
+
+
 def headline(loop: dict) -> dict:
     """issue #7's headline from the merged loop results (every command's rows on this card): per task, envs, batch
     and replay ratio, each loop's env steps/s, the raw env's at the same envs, and the ratios between them."""
@@ -252,14 +266,16 @@ def headline(loop: dict) -> dict:
         groups.setdefault((task, envs, batch, replay), {})[(kind, ratio)] = row
     out = []
     for (variant, envs, batch, replay), rows in sorted(groups.items()):
-        task, _, env_set = variant.partition("[")
+        task, env_set, sets = VARIANT.fullmatch(variant).groups()
         raw = rows.get(("raw", "ratio0"), {}).get("env_steps_per_s")
         for ratio in sorted({r for k, r in rows if k != "raw"}, key=lambda r: float(r[len("ratio"):])):
             h = {"card": loop["card"], "task": task, "num_envs": int(envs[:-len("envs")]),
                  "batch": int(batch[len("batch"):]), "replay_size": replay,
                  "replay_ratio": float(ratio[len("ratio"):]), "raw_env_steps_per_s": raw}
             if env_set:
-                h["env_overrides"] = env_set.rstrip("]")
+                h["env_overrides"] = env_set
+            if sets:
+                h["overrides"] = sets
             for algo in ("hidio", "sac", "brax_sac"):
                 h[f"{algo}_env_steps_per_s"] = rows.get((algo, ratio), {}).get("env_steps_per_s")
             for algo in ("hidio", "sac"):
@@ -317,9 +333,7 @@ def main(argv=None):
 
 def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tuple]:
     """Every asked-for loop at `num_envs`, each row recorded as soon as it is measured; the table's rows."""
-    variant = ",".join(f"{k}={v}" for k, v in sorted(args.env_overrides.items()))
-    base = f"{task}[{variant}]" if variant else task
-    base = f"{base}/{num_envs}envs/batch{args.batch}"
+    base = f"{variant_key(task, args.env_overrides, overrides)}/{num_envs}envs/batch{args.batch}"
     if args.replay != DEFAULT_REPLAY:  # its own rows: brax's full-buffer roll grows with the replay
         base = f"{base}/replay{args.replay}"
     table = []
