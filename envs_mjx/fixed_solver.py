@@ -16,6 +16,7 @@ step holds no `while` at all, so a release that moved the loop would fail it rat
 from __future__ import annotations
 
 import contextlib
+import threading
 
 import jax
 from mujoco.mjx._src import solver as _solver
@@ -40,12 +41,18 @@ class _SolverJax:
         return getattr(jax, name)
 
 
+# Held while a trace sees the bounded loop, so that two such traces on two threads (hidio_jax/loop.py compiles a
+# run's last chunk on one) never restore the module out of order and leave the swap in place.
+_TRACING = threading.RLock()
+
+
 @contextlib.contextmanager
 def fixed_iterations(max_iter: int):
     """Within: mjx's solver loop is a scan of `max_iter` (the model's opt.iterations) steps, not a while loop."""
-    saved = _solver.jax
-    _solver.jax = _SolverJax(max_iter)
-    try:
-        yield
-    finally:
-        _solver.jax = saved
+    with _TRACING:
+        saved = _solver.jax
+        _solver.jax = _SolverJax(max_iter)
+        try:
+            yield
+        finally:
+            _solver.jax = saved

@@ -43,7 +43,7 @@ from hidio_jax import compile_cache
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
-from hidio_jax.loop import TRACE_COUNTS, for_steps_left, summarize
+from hidio_jax.loop import TRACE_COUNTS, compile_ahead, finish_ahead, for_steps_left, summarize
 from hidio_jax.run_log import RunLog, rewind, versions, write_config, write_json_atomic
 from hidio_jax.train import eval_summary, parse_sets
 
@@ -180,11 +180,16 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
             if bar is not None:
                 bar.update((new_steps - steps) * len(cfgs))
                 bar.set_postfix({"sps": f"{(new_steps - steps) * len(cfgs) / dt:,.0f}"})
+            if not done and not out_of_time:
+                compile_ahead(runs, state, loop.total_steps - new_steps, loop.env_steps_per_iteration, short,
+                              None if time_limit_s is None else time_limit_s - (time.perf_counter() - t_start),
+                              (new_steps - steps) / dt)
             steps = new_steps
             if out_of_time and not done:
                 print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps per run", flush=True)
                 break
     finally:
+        finish_ahead(short)
         if bar is not None:
             bar.close()
         for log in logs:

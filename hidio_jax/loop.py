@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import threading
 from typing import Any
 
 import flax.struct
@@ -205,8 +206,8 @@ def init_agent(agent, key: jax.Array):
 def for_steps_left(runner, steps_left: int, steps_per_iteration: int, cache: dict):
     """`runner` (a Trainer, or a BatchedRuns over one), or, where fewer iterations are left than its chunk scans,
     the same with a chunk of just those: a run ends at its total_steps, not up to a chunk past it. The short one
-    is compiled once per length (kept in `cache`), at a run's end only; a chunk's iterations draw their keys from
-    the state, so the run is the one that a single chunk length would give."""
+    is compiled once per length (kept in `cache`), at a run's end, or ahead of it on a thread (compile_ahead); a
+    chunk's iterations draw their keys from the state, so the run is the one that a single chunk length would give."""
     trainer = getattr(runner, "trainer", runner)
     left = max(1, -(-steps_left // steps_per_iteration))
     if left >= trainer.scan_iterations:
@@ -214,7 +215,73 @@ def for_steps_left(runner, steps_left: int, steps_per_iteration: int, cache: dic
     if left not in cache:
         short = dataclasses.replace(trainer, scan_iterations=left)
         cache[left] = short if runner is trainer else dataclasses.replace(runner, trainer=short)
+    ahead = cache.get(_AHEAD)
+    if ahead is not None and ahead["left"] == left and "thread" in ahead:
+        ahead.pop("thread").join()  # the compile started ahead: wait for the rest of it rather than start another
+        if "compiled" in ahead:
+            object.__setattr__(cache[left], "chunk", _prefer(ahead.pop("compiled"), cache[left].chunk))
     return cache[left]
+
+
+_AHEAD = "ahead"  # for_steps_left's cache: the short chunk being compiled ahead ({"left", "thread", "compiled"})
+
+
+def compile_ahead(runner, state, steps_left: int, steps_per_iteration: int, cache: dict,
+                  seconds_left: float | None = None, steps_per_s: float | None = None) -> bool:
+    """Start compiling, on a thread of its own, the short chunk that a run with `steps_left` env steps to go will
+    end with (for_steps_left), so that its compile overlaps the full chunks before it instead of stalling the
+    run's end: on a GPU 27-31 s of a reproduction group's 7-10 minutes, nearly all of its last chunk. `state`
+    gives the call's shapes and placements. Once per run (per cache); nothing where the run ends on a whole
+    chunk, where the short one is the next call anyway, or on a mesh (its chunk is built at its first call).
+    Where a run's steps per iteration vary (action repeat counts the steps an env really made), the length
+    guessed here may not be the one needed: the run then compiles that one at its end, as without this.
+    With `seconds_left` (a time limit), only where the run would reach its end within it at `steps_per_s`: a
+    command that stops first would compile for a later one, and wait for the compile before it exits.
+    Returns whether a compile started; finish_ahead(cache) waits for it."""
+    trainer = getattr(runner, "trainer", runner)
+    left = -(-steps_left // steps_per_iteration)
+    last = left % trainer.scan_iterations
+    if _AHEAD in cache or last == 0 or left < trainer.scan_iterations or trainer.mesh is not None:
+        return False
+    if seconds_left is not None and not (steps_per_s and steps_left / steps_per_s < seconds_left):
+        return False
+    short = dataclasses.replace(trainer, scan_iterations=last)
+    short = short if runner is trainer else dataclasses.replace(runner, trainer=short)
+    cache[last] = short
+    spec = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), state)
+    ahead = {"left": last}
+
+    def work():
+        try:
+            ahead["compiled"] = short.chunk.lower(spec).compile()
+        except Exception as e:  # noqa: BLE001  the run compiles it at its end instead, as without this
+            ahead["error"] = repr(e)
+
+    ahead["thread"] = threading.Thread(target=work, name=f"compile-last-chunk-{last}", daemon=True)
+    cache[_AHEAD] = ahead
+    ahead["thread"].start()
+    return True
+
+
+def finish_ahead(cache: dict) -> None:
+    """Wait for a compile that compile_ahead started and the run did not use (it stopped first, or needed
+    another length): the process must not exit under a thread still inside XLA."""
+    ahead = cache.get(_AHEAD)
+    if ahead is not None and "thread" in ahead:
+        ahead.pop("thread").join()
+
+
+def _prefer(compiled, jitted):
+    """The executable compiled ahead, or, for a call whose arguments it was not compiled for (their placement
+    changed), the jitted function. A compiled executable checks its arguments before it runs (and donates)."""
+
+    def call(state):
+        try:
+            return compiled(state)
+        except (TypeError, ValueError):
+            return jitted(state)
+
+    return call
 
 
 def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: bool = False):

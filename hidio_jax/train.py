@@ -28,7 +28,7 @@ from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
 from hidio_jax.experiment import build
-from hidio_jax.loop import for_steps_left, summarize
+from hidio_jax.loop import compile_ahead, finish_ahead, for_steps_left, summarize
 from hidio_jax.run_log import RunLog, rewind, versions, write_config
 
 
@@ -162,12 +162,17 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
                     post["eval_succ"] = f"{last_eval['success_rate']:.2f}"
                 bar.set_postfix(post)
             steps = new_steps
+            if not done and not out_of_time:
+                compile_ahead(exp.trainer, state, cfg.loop.total_steps - steps, cfg.loop.env_steps_per_iteration,
+                              short, None if time_limit_s is None else time_limit_s - (time.perf_counter() - t_start),
+                              record["env_steps_per_s"])
             if out_of_time and not done:
                 print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps; "
                       + (f"continue with --resume {run_dir}" if saver else "no checkpoint (loop.checkpoint_every=0)"),
                       flush=True)
                 break
     finally:
+        finish_ahead(short)
         if bar is not None:
             bar.close()
         log.close()
