@@ -159,7 +159,10 @@ def profile_brax(task, num_envs, batch, ratio, overrides) -> dict:
     updates, rollout = loop_bench.updates_and_rollout(ratio, num_envs, batch)
     if rollout != 1:
         raise ValueError(f"brax at ratio {ratio:g} needs {updates}/{rollout} updates per env step: not an integer")
-    replay = 1 << 19
+    # A replay of 64 iterations and epochs of 96: the traced (second) epoch runs past the full point, where brax's
+    # insert rolls the buffer, and is short enough for the trace to be read back in seconds (an epoch of 2^19
+    # transitions held about 350 iterations of about 1,000 kernels each, and did not come back within 200 s).
+    replay, epoch = 64 * num_envs, 96 * num_envs
     d = tempfile.mkdtemp()
     calls, steps = [], []
 
@@ -172,7 +175,7 @@ def profile_brax(task, num_envs, batch, ratio, overrides) -> dict:
             steps.append(calls[2] - calls[1])
 
     ours = loop_bench.loop_config(task, "sac", num_envs, batch, ratio, replay, 8, overrides)
-    brax_sac(task, num_envs, batch, updates, replay, 2 * num_envs, 2 * replay + 8 * num_envs * 8, hook=hook,
+    brax_sac(task, num_envs, batch, updates, replay, 2 * num_envs, 3 * epoch, hook=hook,  # num_evals=4: 3 epochs
              normalize_observations=ours.sac.normalize_observations)
     if not steps:
         raise RuntimeError(f"brax made {len(calls)} progress calls; 3 are needed to trace an epoch")
