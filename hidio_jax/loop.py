@@ -213,14 +213,20 @@ def for_steps_left(runner, steps_left: int, steps_per_iteration: int, cache: dic
     if left >= trainer.scan_iterations:
         return runner
     if left not in cache:
-        short = dataclasses.replace(trainer, scan_iterations=left)
-        cache[left] = short if runner is trainer else dataclasses.replace(runner, trainer=short)
+        cache[left] = _shortened(runner, left)
     ahead = cache.get(_AHEAD)
     if ahead is not None and ahead["left"] == left and "thread" in ahead:
         ahead.pop("thread").join()  # the compile started ahead: wait for the rest of it rather than start another
         if "compiled" in ahead:
             object.__setattr__(cache[left], "chunk", _prefer(ahead.pop("compiled"), cache[left].chunk))
     return cache[left]
+
+
+def _shortened(runner, iterations: int):
+    """`runner` (a Trainer, or a BatchedRuns over one) with a chunk of `iterations`: a program of its own."""
+    trainer = getattr(runner, "trainer", runner)
+    short = dataclasses.replace(trainer, scan_iterations=iterations)
+    return short if runner is trainer else dataclasses.replace(runner, trainer=short)
 
 
 _AHEAD = "ahead"  # for_steps_left's cache: the short chunk being compiled ahead ({"left", "thread", "compiled"})
@@ -245,9 +251,7 @@ def compile_ahead(runner, state, steps_left: int, steps_per_iteration: int, cach
         return False
     if seconds_left is not None and not (steps_per_s and steps_left / steps_per_s < seconds_left):
         return False
-    short = dataclasses.replace(trainer, scan_iterations=last)
-    short = short if runner is trainer else dataclasses.replace(runner, trainer=short)
-    cache[last] = short
+    short = cache[last] = _shortened(runner, last)
     spec = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), state)
     ahead = {"left": last}
 
