@@ -107,6 +107,17 @@ def load_model(xml_name: str, config: TaskConfig) -> mujoco.MjModel:
     return model
 
 
+def _positions(model: mjx.Model, data: mjx.Data) -> mjx.Data:
+    """The part of `mjx.forward` a reset state needs: where every body, site and geom is (kinematics) and the
+    frames of the dofs (com_pos: Jacobians, for the scripted controllers). This is what an observation, a
+    controller or a renderer reads. The rest of forward (collisions, constraints, the solver, the dynamics) would be
+    thrown away: the next step's own forward computes it again from qpos, qvel and ctrl, so the first step comes out
+    the same (tests/test_envs.py). A reset drawn this way costs a quarter as much (Reacher, 256 envs, 2 CPU cores:
+    0.70 ms against 2.99 ms for the full forward; a step is 7.3 ms), so drawing every env's reset on every step
+    (`loop.reset_every_step`, no conditional in the step) costs little."""
+    return mjx.com_pos(model, mjx.kinematics(model, data))
+
+
 def sanitize_action(action: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Clip to [-1, 1]; a non-finite entry becomes 0 so that it never reaches the physics. Returns (action, bad)."""
     finite = jnp.isfinite(action)
@@ -187,9 +198,7 @@ class MjxEnv(Env):
 
     def _reset(self, rng: jax.Array) -> State:
         qpos, qvel, mocap_pos, info = self._reset_task(rng)
-        data = self._init_data.replace(qpos=qpos, qvel=qvel, mocap_pos=mocap_pos)
-        with self._solver_loop():
-            data = mjx.forward(self.mjx_model, data)
+        data = _positions(self.mjx_model, self._init_data.replace(qpos=qpos, qvel=qvel, mocap_pos=mocap_pos))
         obs = self._observe(data, info)
         zero = jnp.zeros((), jnp.float32)
         metrics = {name: zero for name in self.metric_names}

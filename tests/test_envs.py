@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from brax.envs.base import Env, State
+from mujoco import mjx
 
 import envs_mjx
 from tests.rollouts import N_ENVS, rollout, steps_for
@@ -407,19 +408,28 @@ def test_the_fixed_loop_gives_mjx_own_physics(name):
     assert env.config.fixed_solver_loop is (name != "goal_task")
     actions = jax.random.uniform(jax.random.PRNGKey(8), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
                                  maxval=1.0)
-    fixed = np.asarray(rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=True)[2]["qpos"])
-    own = np.asarray(rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=False)[2]["qpos"])
+    fixed_run = rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=True)[2]
+    own_run = rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=False)[2]
+    fixed, own = np.asarray(fixed_run["qpos"]), np.asarray(own_run["qpos"])
     assert np.all(np.isfinite(fixed))
     assert np.abs(fixed[-1] - fixed[0]).max() > 0.05  # it moved
-    # two episodes of 16 envs (201 steps; GoalTask: 1e-5 held over 12 steps of 4 envs when first written, 0.0
-    # over these)
-    np.testing.assert_allclose(fixed, own, rtol=0, atol=1e-5)
+    # Bit for bit at XLA's default optimisation (two episodes of 16 envs, 201 steps; 2026-12-23). The suite
+    # compiles at LLVM -O0 (tests/conftest.py), where the two programs may round differently (Reacher since
+    # positions-only resets: 1.5e-8 on the first step) and the arm's chaos grows that over an episode (3e-3 by
+    # step 37, at a joint limit). So: the physics over the first 25 steps, and the fresh state of every reset.
+    np.testing.assert_allclose(fixed[:25], own[:25], rtol=0, atol=1e-5)
+    done = (np.asarray(fixed_run["done"]) > 0) & (np.asarray(own_run["done"]) > 0)
+    if name != "goal_task":  # the arms' episodes end on the clock: every env, twice
+        assert done.sum() == 2 * N_ENVS
+    np.testing.assert_array_equal(fixed[done], own[done])
 
 
 def test_resetting_every_step_draws_the_same_episodes():
     # Two episodes of every env: the default (test_envs' rollout, compiled once for both modules) against the
-    # reset drawn on every step. The same ends and the same fresh states; within an episode the two programs
-    # round differently (3.8e-6 over the first 12 steps, 1e-4 by step 77), as any two compiles of the physics may.
+    # reset drawn on every step. The same ends and the same fresh states. Within an episode: bit for bit at XLA's
+    # default optimisation since resets compute positions only (2026-12-23; 1e-4 by step 77 before); at the
+    # suite's LLVM -O0 (tests/conftest.py) the two programs round apart, the velocities by 1.5e-5 by step 10 and
+    # the positions by 7e-7, so the episode's first steps are compared on the positions.
     env = envs_mjx.make("reacher")
     actions = jax.random.uniform(jax.random.PRNGKey(1), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
                                  maxval=1.0)
@@ -431,7 +441,7 @@ def test_resetting_every_step_draws_the_same_episodes():
     for k in ("obs", "qpos"):
         a, b = np.asarray(skip[k]), np.asarray(every[k])
         np.testing.assert_allclose(a[done], b[done], rtol=0, atol=1e-6)  # the states each reset drew
-        np.testing.assert_allclose(a[:12], b[:12], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(skip["qpos"])[:12], np.asarray(every["qpos"])[:12], rtol=0, atol=1e-5)
     # final_obs is the ended episode's last observation, not the fresh one, and the observation elsewhere
     obs, final = np.asarray(every["obs"]), np.asarray(every["final_obs"])
     np.testing.assert_array_equal(obs[~done], final[~done])
@@ -492,3 +502,24 @@ def test_point_mass_is_a_real_task_that_a_controller_solves():
     assert float(driven.metrics["success"].mean()) == 1.0 and float(driven.metrics["distance"].max()) < 0.02
     assert float(still.metrics["success"].mean()) <= 1 / 16 and float(still.metrics["distance"].mean()) > 0.3
     np.testing.assert_array_equal(np.asarray(still.obs[:, :4]), 0.0)  # nothing moves it but its motors
+
+
+@pytest.mark.parametrize("name", ["pusher", "goal_task"])
+def test_a_reset_computes_positions_only_and_the_first_step_is_that_of_a_full_forward(name):
+    """A reset runs kinematics and com_pos, not the whole mjx.forward (envs_mjx/base.py `_positions`): the step
+    recomputes the rest from qpos, qvel and ctrl, so a step from it and one from the fully forwarded state are the
+    same, every field of the physics bit for bit. Pusher: the puck's contacts; GoalTask: the walls' and the
+    distractors', and MJX's own solver loop."""
+    env = envs_mjx.make(name)
+    s = env.reset(jax.random.PRNGKey(3))
+    full = s.replace(pipeline_state=jax.jit(mjx.forward)(env.mjx_model, s.pipeline_state))
+    np.testing.assert_array_equal(s.obs, env._observe(full.pipeline_state, s.info))
+    # what the reset leaves out is not nothing (the constraints, at least)
+    left_out = [not np.array_equal(a, b) for a, b in zip(jax.tree_util.tree_leaves(s.pipeline_state),
+                                                         jax.tree_util.tree_leaves(full.pipeline_state), strict=True)]
+    assert any(left_out)
+    action = jax.random.uniform(jax.random.PRNGKey(4), (env.action_size,), minval=-1.0, maxval=1.0)
+    ours, theirs = env.step(s, action), env.step(full, action)
+    assert np.abs(np.asarray(ours.pipeline_state.qvel)).max() > 1e-3  # it moved
+    for a, b in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(theirs), strict=True):
+        np.testing.assert_array_equal(a, b)

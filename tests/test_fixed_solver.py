@@ -36,7 +36,7 @@ def test_no_while_loop_is_left_in_reset_or_step(name):
     assert count_primitives(fixed, "scan") > 0
     # The count sees mjx's own loop where it is left in: the check can fail.
     own = jax.make_jaxpr(batch_rollout(envs_mjx.make(name, fixed_solver_loop=False)))(key)
-    assert count_primitives(own, "while") == 2  # one in reset's forward, one in the substep's solve
+    assert count_primitives(own, "while") == 1  # the substep's solve (a reset computes positions only)
 
 
 @pytest.mark.parametrize("algo", ["sac", "sac_actrepeat", "hidio"])
@@ -55,6 +55,6 @@ def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(
         return count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")
 
     assert waits(fixed=True) == (0, 1)
-    assert waits(fixed=False) == (2, 1)  # mjx's own loop: in the step, and in the reset under the cond
+    assert waits(fixed=False) == (1, 1)  # mjx's own loop, in the step's solve
     if algo == "sac":  # and with the reset drawn on every step, nothing is left to wait on
         assert waits(fixed=True, reset_every_step=True) == (0, 0)
