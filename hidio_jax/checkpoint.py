@@ -145,6 +145,9 @@ RUN_LENGTH_FIELDS = {"total_steps", "log_every", "iterations_per_call", "eval_ev
 # Task fields that change how a step is computed, not what: the solver loop as a scan gives MJX's own loop's
 # physics (tests/test_envs.py), so a run saved under one resumes under the other (the arms' default changed).
 HOW_NOT_WHAT_ENV_FIELDS = {"fixed_solver_loop"}
+# Loop fields of the same kind: resets drawn on every step and selected draw the episodes the conditional does
+# (tests/test_envs.py), so that a run may resume under the other (a GPU's default may differ from a CPU's).
+HOW_NOT_WHAT_LOOP_FIELDS = {"reset_every_step"}
 
 
 def identity(cfg_dict: dict) -> dict:
@@ -152,7 +155,8 @@ def identity(cfg_dict: dict) -> dict:
     out = {k: v for k, v in cfg_dict.items() if k != "env_overrides"}
     if isinstance(out.get("env_config"), dict):
         out["env_config"] = {k: v for k, v in out["env_config"].items() if k not in HOW_NOT_WHAT_ENV_FIELDS}
-    return {**out, "loop": {k: v for k, v in cfg_dict["loop"].items() if k not in RUN_LENGTH_FIELDS}}
+    ignored = RUN_LENGTH_FIELDS | HOW_NOT_WHAT_LOOP_FIELDS
+    return {**out, "loop": {k: v for k, v in cfg_dict["loop"].items() if k not in ignored}}
 
 
 def with_defaults(cfg_dict: dict) -> dict:

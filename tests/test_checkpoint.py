@@ -278,10 +278,14 @@ def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):
 def test_a_saved_config_without_a_newer_field_compares_at_its_default():
     cfg = config_lib.experiment_config("reacher", "sac")
     old = cfg.to_dict()
-    old["loop"] = {k: v for k, v in old["loop"].items() if k != "reset_every_step"}  # saved before it existed
+    old["loop"] = {k: v for k, v in old["loop"].items() if k != "warmup_steps"}  # saved before it existed
     assert ckpt.config_differences(old, cfg.to_dict()) == []
-    other = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=True))
-    assert ckpt.config_differences(old, other.to_dict()) == [("loop.reset_every_step", False, True)]
+    other = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, warmup_steps=cfg.loop.warmup_steps + 1))
+    assert ckpt.config_differences(old, other.to_dict()) == [
+        ("loop.warmup_steps", cfg.loop.warmup_steps, cfg.loop.warmup_steps + 1)]
+    # how the autoreset skips its work is not what the run computes (the same episodes)
+    every = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=True))
+    assert ckpt.config_differences(cfg.to_dict(), every.to_dict()) == []
     old["loop"]["no_such_field"] = 1  # a field this code does not know still shows
     assert ckpt.config_differences(old, cfg.to_dict()) == [("loop.no_such_field", 1, None)]
 
