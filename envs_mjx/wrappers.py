@@ -33,8 +33,8 @@ class AutoResetBatchEnv(Wrapper):
 
     reset_every_step: draw the reset states of all envs on every step and select the finished ones, instead of
     a `lax.cond` that skips that work where no env finished. The same states; no conditional left, whose
-    predicate a GPU would copy to the host and wait on every step, for a reset's work (an `mjx.forward`) on
-    every step.
+    predicate a GPU would copy to the host and wait on every step, for a reset's work on every step (positions
+    only: kinematics and com_pos, envs_mjx/base.py).
     """
 
     def __init__(self, env: Env, num_envs: int, episode_length: int | None = None, reset_every_step: bool = False):

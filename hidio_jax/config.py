@@ -101,9 +101,10 @@ class LoopConfig:
     # the scanned update loses 17-22% of its instructions and runs as fast or faster; GPU not yet measured.
     presample: bool = True
     # The autoreset draws every env's reset state on every step and selects the finished ones
-    # (envs_mjx.AutoResetBatchEnv): no conditional left in a chunk, for a reset's physics (an mjx.forward) on
-    # every step. With the task's fixed_solver_loop, a chunk has no host sync at all. Off: with the scan, Pusher at
-    # 4096 envs ran at 0.882x of the default step on an H100 (BENCHMARKS.md).
+    # (envs_mjx.AutoResetBatchEnv): no conditional left in a chunk, for a reset (kinematics and com_pos) on every
+    # step. With the task's fixed_solver_loop, a chunk has no host sync at all. Off: on one H200 (Reacher, 1024
+    # envs) it measured level with the default (SAC 1.007x-1.13x, HIDIO 0.97x), no gain yet to change it for; an
+    # H100 pair decides (BENCHMARKS.md, session 39). The same episodes either way: a checkpoint resumes under both.
     reset_every_step: bool = False
 
     def validate(self) -> None:
