@@ -146,7 +146,7 @@ RUN_LENGTH_FIELDS = {"total_steps", "log_every", "iterations_per_call", "eval_ev
 # physics (tests/test_envs.py), so a run saved under one resumes under the other (the arms' default changed).
 HOW_NOT_WHAT_ENV_FIELDS = {"fixed_solver_loop"}
 # Loop fields of the same kind: resets drawn on every step and selected draw the episodes the conditional does
-# (tests/test_envs.py), so that a run may resume under the other (a GPU's default may differ from a CPU's).
+# (tests/test_envs.py), so that a run saved under one resumes under the other.
 HOW_NOT_WHAT_LOOP_FIELDS = {"reset_every_step"}
 
 

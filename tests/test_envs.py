@@ -514,7 +514,7 @@ def test_a_reset_computes_positions_only_and_the_first_step_is_that_of_a_full_fo
     s = env.reset(jax.random.PRNGKey(3))
     full = s.replace(pipeline_state=jax.jit(mjx.forward)(env.mjx_model, s.pipeline_state))
     np.testing.assert_array_equal(s.obs, env._observe(full.pipeline_state, s.info))
-    # what the reset leaves out is not nothing (the constraints, at least)
+    # what the reset leaves out is not nothing: some field that forward fills differs
     left_out = [not np.array_equal(a, b) for a, b in zip(jax.tree_util.tree_leaves(s.pipeline_state),
                                                          jax.tree_util.tree_leaves(full.pipeline_state), strict=True)]
     assert any(left_out)
