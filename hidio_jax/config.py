@@ -101,11 +101,13 @@ class LoopConfig:
     # the scanned update loses 17-22% of its instructions and runs as fast or faster; GPU not yet measured.
     presample: bool = True
     # The autoreset draws every env's reset state on every step and selects the finished ones
-    # (envs_mjx.AutoResetBatchEnv): no conditional left in a chunk, for a reset (kinematics and com_pos) on every
-    # step. With the task's fixed_solver_loop, a chunk has no host sync at all. Off: on one H200 (Reacher, 1024
-    # envs) it measured level with the default (SAC 1.007x-1.13x, HIDIO 0.97x), no gain yet to change it for; an
-    # H100 pair decides (BENCHMARKS.md, session 39). The same episodes either way: a checkpoint resumes under both.
-    reset_every_step: bool = False
+    # (envs_mjx.AutoResetBatchEnv), instead of a conditional that skips the reset work on steps where no env
+    # finished: a reset (kinematics and com_pos) on every step for no host sync. None: on where the task's solver
+    # loop is a scan (`fixed_solver_loop`, the arms), whose chunk then waits on the host nowhere; off where MJX's
+    # solver while_loop waits anyway (GoalTask, KickBall). Level with the conditional where measured (Reacher,
+    # 1024 envs: H100 SAC 0.985x, HIDIO 1.018x; H200 SAC 1.007x-1.13x, HIDIO 0.97x; BENCHMARKS.md). The same
+    # episodes either way: a checkpoint resumes under both.
+    reset_every_step: bool | None = None
 
     def validate(self) -> None:
         _positive(self, "num_envs", "rollout_length", "replay_size", "total_steps", "action_repeat", "log_every",
@@ -322,9 +324,11 @@ def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] |
     own = {} if name in envs_mjx.DEV_NAMES else {**PAPER[name], **TUNED[name]}
     cfg = apply_overrides(cfg, {**own, **ALGO_DEFAULTS[algo]})
     cfg = apply_overrides(cfg, overrides or {})
+    task = _task_config(name, env_overrides or {})
     if env_overrides:
-        _check_env_overrides(name, env_overrides)
         cfg = dataclasses.replace(cfg, env_overrides=tuple(sorted(env_overrides.items())))
+    if cfg.loop.reset_every_step is None:  # resolved here, so that config.json says what ran
+        cfg = apply_overrides(cfg, {"loop.reset_every_step": resets_every_step(None, task)})
     cfg.validate()
     return cfg
 
@@ -341,10 +345,16 @@ def typed_env_overrides(env: str, raw: dict[str, str]) -> dict:
     return out
 
 
-def _check_env_overrides(name: str, overrides: dict[str, Any]) -> None:
+def _task_config(name: str, overrides: dict[str, Any]):
     from envs_mjx.base import replace_config
 
-    replace_config(envs_mjx.config_class(name)(), overrides)
+    return replace_config(envs_mjx.config_class(name)(), overrides)
+
+
+def resets_every_step(setting: bool | None, task) -> bool:
+    """`loop.reset_every_step` for the task config `task`: the setting, or where None, whether the task's solver
+    loop is a scan (with MJX's while_loop the step waits on the host anyway)."""
+    return task.fixed_solver_loop if setting is None else setting
 
 
 def override_keys(cfg: ExperimentConfig) -> list[str]:

@@ -6,7 +6,7 @@ import dataclasses
 
 import envs_mjx
 from hidio_jax import parallel
-from hidio_jax.config import ExperimentConfig
+from hidio_jax.config import ExperimentConfig, resets_every_step
 from hidio_jax.evaluate import make_evaluator
 from hidio_jax.loop import Trainer
 
@@ -35,7 +35,8 @@ def build(cfg: ExperimentConfig, env: envs_mjx.MjxEnv | None = None) -> Experime
     cfg.validate()
     parallel.check_devices(cfg.loop.devices)  # also loop.devices=1, which makes no mesh
     env = envs_mjx.make(cfg.env, **dict(cfg.env_overrides)) if env is None else env
-    benv = envs_mjx.AutoResetBatchEnv(env, cfg.loop.num_envs, reset_every_step=cfg.loop.reset_every_step)
+    every = resets_every_step(cfg.loop.reset_every_step, env.config)
+    benv = envs_mjx.AutoResetBatchEnv(env, cfg.loop.num_envs, reset_every_step=every)
     if cfg.loop.action_repeat > 1:
         benv = envs_mjx.ActionRepeatBatchEnv(benv, cfg.loop.action_repeat)
     agent = make_agent(cfg, env)

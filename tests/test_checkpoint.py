@@ -284,8 +284,9 @@ def test_a_saved_config_without_a_newer_field_compares_at_its_default():
     assert ckpt.config_differences(old, other.to_dict()) == [
         ("loop.warmup_steps", cfg.loop.warmup_steps, cfg.loop.warmup_steps + 1)]
     # how the autoreset skips its work is not what the run computes (the same episodes)
-    every = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=True))
-    assert ckpt.config_differences(cfg.to_dict(), every.to_dict()) == []
+    assert cfg.loop.reset_every_step is True  # the arms' default since 2026-12-23: runs saved before have False
+    cond = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=False))
+    assert ckpt.config_differences(cond.to_dict(), cfg.to_dict()) == []
     old["loop"]["no_such_field"] = 1  # a field this code does not know still shows
     assert ckpt.config_differences(old, cfg.to_dict()) == [("loop.no_such_field", 1, None)]
 

@@ -40,12 +40,12 @@ def test_no_while_loop_is_left_in_reset_or_step(name):
 
 
 @pytest.mark.parametrize("algo", ["sac", "sac_actrepeat", "hidio"])
-def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(algo):
+def test_an_arm_training_chunk_waits_on_the_host_nowhere(algo):
     # On a GPU, XLA copies the predicate of a data-dependent while loop (every iteration) or of an unbatched
-    # conditional to the host and waits. With the solver loop as a scan and the updates selecting instead of
-    # branching (sac.update_if), what is left is the autoreset's skip of reset work on steps where no env
-    # finished, one conditional per env step (envs_mjx/wrappers.py). Traced only, from the state's shapes.
-    def waits(fixed: bool, reset_every_step: bool = False) -> tuple[int, int]:
+    # conditional to the host and waits. The updates select instead of branching (sac.update_if); the arms run
+    # the solver loop as a scan and so, by default, draw the reset on every step instead of the autoreset's
+    # conditional (loop.reset_every_step None). Traced only, from the state's shapes.
+    def waits(fixed: bool, reset_every_step: bool | None = None) -> tuple[int, int]:
         small = {"loop.num_envs": 4, "loop.rollout_length": 3, "loop.updates_per_iteration": 2,
                  "loop.iterations_per_call": 2, "loop.replay_size": 1024, "sac.batch_size": 8,
                  "loop.reset_every_step": reset_every_step}
@@ -54,7 +54,21 @@ def test_with_the_scan_a_training_chunk_waits_on_the_host_only_at_the_autoreset(
         jaxpr = jax.make_jaxpr(trainer._chunk)(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
         return count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")
 
-    assert waits(fixed=True) == (0, 1)
-    assert waits(fixed=False) == (1, 1)  # mjx's own loop, in the step's solve
-    if algo == "sac":  # and with the reset drawn on every step, nothing is left to wait on
-        assert waits(fixed=True, reset_every_step=True) == (0, 0)
+    assert waits(fixed=True) == (0, 0)
+    # The counts see what the options remove: the autoreset's conditional, one per env step ...
+    assert waits(fixed=True, reset_every_step=False) == (0, 1)
+    # ... and with MJX's own solver loop, its while_loop, where the default keeps the conditional (the step
+    # waits on the host anyway: GoalTask's and KickBall's default).
+    assert waits(fixed=False) == (1, 1)
+
+
+def test_the_reset_is_drawn_every_step_by_default_where_the_solver_loop_is_a_scan():
+    def every(name, overrides=None, env_overrides=None):
+        return config_lib.experiment_config(name, "sac", overrides, env_overrides).loop.reset_every_step
+
+    assert {n: every(n) for n in envs_mjx.NAMES} == {
+        "pusher": True, "reacher": True, "goal_task": False, "kick_ball": False}
+    assert every("reacher", env_overrides={"fixed_solver_loop": False}) is False
+    assert every("goal_task", env_overrides={"fixed_solver_loop": True}) is True
+    assert every("reacher", {"loop.reset_every_step": "false"}) is False  # a setting wins
+    assert every("goal_task", {"loop.reset_every_step": "true"}) is True
