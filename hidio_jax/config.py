@@ -97,7 +97,7 @@ class LoopConfig:
     devices: int = 1
     # The replay gathers of an iteration's updates drawn at once before they run (hidio_jax/loop.py.run_updates),
     # the same samples from the same keys, in one gather per leaf instead of one per update. It holds the
-    # iteration's batches in memory (Pusher, paper config: HIDIO 175 MiB, SAC 38 MiB per run). On 2 CPU cores
+    # iteration's batches in memory (Pusher, paper config: HIDIO 127 MiB, SAC 38 MiB per run). On 2 CPU cores
     # the scanned update loses 17-22% of its instructions and runs as fast or faster; GPU not yet measured.
     presample: bool = True
     # The autoreset draws every env's reset state on every step and selects the finished ones

@@ -90,13 +90,24 @@ def sample(replay: Replay, key: jax.Array, batch: int):
     return gather(replay, end, env)
 
 
-def sample_windows(replay: Replay, key: jax.Array, batch: int, length: int, valid_length=None):
+def sample_windows(replay: Replay, key: jax.Array, batch: int, length: int, valid_length=None,
+                   last_only: tuple[str, ...] = ()):
     """A uniform batch of windows of `length` consecutive steps of one env, leaves [B, length, ...].
 
     With `valid_length` (<= length, may be traced) the ends are drawn as for windows of that length: only the
-    last valid_length rows of each window are sure to hold valid data, the older ones may be any row."""
+    last valid_length rows of each window are sure to hold valid data, the older ones may be any row.
+    The entries of a dict replay named in `last_only` come as windows of their last row alone, [B, 1, ...]: XLA
+    gathers every row of a window even where a slice then keeps only the last (the same draw either way)."""
     end, env = sample_index(replay, key, batch, length if valid_length is None else valid_length)
-    return gather(replay, end, env, length)
+    if not last_only:
+        return gather(replay, end, env, length)
+    unknown = sorted(set(last_only) - set(replay.data))
+    if unknown:
+        raise ValueError(f"last_only names {unknown}, not entries of the replay; valid: {sorted(replay.data)}")
+    whole = {k: v for k, v in replay.data.items() if k not in last_only}
+    last = {k: v for k, v in replay.data.items() if k in last_only}
+    return {**gather(replay.replace(data=whole), end, env, length),
+            **gather(replay.replace(data=last), end, env, 1)}
 
 
 # --- a ring per env, for records that some steps make and others do not (HIDIO's option transitions) ----------

@@ -120,6 +120,23 @@ def test_worker_input_is_identical_at_acting_and_training_time(K):
         assert k[:, 1].tolist() == [0, 1, 2, 0, 0, 1, 2, 0, 1, 2]
 
 
+def test_a_sample_gathers_the_window_end_entries_once_and_trains_on_the_same_batch():
+    from hidio_jax.agents.hidio import WINDOW_END_ONLY
+
+    agent = _agent(K=3)
+    state, _, records = _simulate(agent)
+    replay = agent.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], records), T), records)
+    key = jax.random.PRNGKey(5)
+    window = jax.jit(agent.sample)(state, replay, key)["window"]
+    for name, x in window.items():
+        assert x.shape[1] == (1 if name in WINDOW_END_ONLY else 3), name
+    # The same draw with every entry W rows wide gives the same worker and discriminator batch, bit for bit.
+    full = rb.sample_windows(replay.steps, jax.random.split(key)[0], agent.batch_size, 3, state.hypers.option_length)
+    nxt_option = jnp.full((agent.batch_size, 2), 0.3)
+    chex.assert_trees_all_equal(agent.worker_batch(window, nxt_option, state.hypers),
+                                agent.worker_batch(full, nxt_option, state.hypers))
+
+
 def test_option_transitions_carry_R_h_and_gamma_to_the_k():
     agent = _agent(K=3, gamma=0.9)
     _, _, records = _simulate(agent)

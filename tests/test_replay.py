@@ -56,6 +56,18 @@ def test_windows_are_consecutive_steps_of_one_env(inserts):
     assert t[:, -1].max() == newest
 
 
+def test_a_window_can_hold_some_entries_at_its_last_step_alone():
+    buf = _filled(rows=5, inserts=7)
+    key = jax.random.PRNGKey(3)
+    full = rb.sample_windows(buf, key, 64, 3)
+    part = jax.jit(rb.sample_windows, static_argnums=(2, 3, 5))(buf, key, 64, 3, None, ("env",))
+    np.testing.assert_array_equal(part["t"], full["t"])  # the same draw
+    assert part["env"].shape == (64, 1)
+    np.testing.assert_array_equal(part["env"], full["env"][:, -1:])
+    with pytest.raises(ValueError, match=r"\['nope'\], not entries of the replay; valid: \['env', 't', 'x'\]"):
+        rb.sample_windows(buf, key, 64, 3, last_only=("nope",))
+
+
 def test_sampling_is_uniform_over_valid_steps_and_envs():
     buf = _filled(rows=5, inserts=4)  # valid times 3..7 (5 rows) x 2 envs = 10 cells
     s = jax.jit(rb.sample, static_argnums=2)(buf, jax.random.PRNGKey(0), 20000)

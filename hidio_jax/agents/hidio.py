@@ -48,6 +48,10 @@ from hidio_jax.parallel import pmean, psum
 from hidio_jax.sac import SAC, Batch, SACState, keep_if, update_if
 from hidio_jax.streams import on_stream
 
+# The step records that learning reads only at a window's last step (worker_batch): gathered for that row alone,
+# not W times.
+WINDOW_END_ONLY = ("next_obs", "termination", "k", "option", "option_end")
+
 
 @flax.struct.dataclass
 class OptionHypers:
@@ -325,7 +329,8 @@ class HIDIOAgent:
     def worker_batch(self, window, next_option, hypers: OptionHypers):
         """From windows of W = max_option_length steps ending at the sampled step t (oldest first; only the last
         k + 1 belong to the option): the worker's input at t and at t + 1, the action, the shortsighted
-        discount, and the discriminator's sub-trajectory for the reward (W slots, zeros after s_{k+1})."""
+        discount, and the discriminator's sub-trajectory for the reward (W slots, zeros after s_{k+1}).
+        Of the WINDOW_END_ONLY entries only the last row is read: W rows or just that one."""
         K, W = hypers.option_length, self.max_option_length
         j = jnp.arange(W)
         k = window["k"][:, -1]
@@ -369,7 +374,7 @@ class HIDIOAgent:
         a batch of option transitions, and whether the scheduler has its warm-up of them."""
         k_w, k_s = jax.random.split(key)
         window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.max_option_length,
-                                   state.hypers.option_length)
+                                   state.hypers.option_length, last_only=WINDOW_END_ONLY)
         return {"window": window, "options": rb.sample_env_ring(replay.options, k_s, self.batch_size),
                 "scheduler_ready": self.options_held(replay) >= self.scheduler_warmup}
 
