@@ -102,11 +102,12 @@ class LoopConfig:
     presample: bool = True
     # The autoreset draws every env's reset state on every step and selects the finished ones
     # (envs_mjx.AutoResetBatchEnv), instead of a conditional that skips the reset work on steps where no env
-    # finished: a reset (kinematics and com_pos) on every step for no host sync. None: on where the task's solver
-    # loop is a scan (`fixed_solver_loop`, the arms), whose chunk then waits on the host nowhere; off where MJX's
-    # solver while_loop waits anyway (GoalTask, KickBall). Level with the conditional where measured (Reacher,
-    # 1024 envs: H100 SAC 0.985x, HIDIO 1.018x; H200 SAC 1.007x-1.13x, HIDIO 0.97x; BENCHMARKS.md). The same
-    # episodes either way: a checkpoint resumes under both.
+    # finished: a reset (kinematics and com_pos) on every step for no host sync. None (resets_every_step): on a
+    # GPU where the task's solver loop is a scan (`fixed_solver_loop`, the arms), whose chunk then waits on the
+    # host nowhere; off where MJX's solver while_loop waits anyway (GoalTask, KickBall), and on the CPU, where a
+    # conditional syncs nothing and the skipped reset work counts (Reacher's SAC loop at 256 envs, 2 cores: 0.82x
+    # with it). On the GPU level with the conditional (Reacher, 1024 envs: H100 SAC 0.985x, HIDIO 1.018x; H200 SAC
+    # 1.007x-1.13x, HIDIO 0.97x; BENCHMARKS.md). The same episodes either way: a checkpoint resumes under both.
     reset_every_step: bool | None = None
 
     def validate(self) -> None:
@@ -351,10 +352,17 @@ def _task_config(name: str, overrides: dict[str, Any]):
     return replace_config(envs_mjx.config_class(name)(), overrides)
 
 
-def resets_every_step(setting: bool | None, task) -> bool:
-    """`loop.reset_every_step` for the task config `task`: the setting, or where None, whether the task's solver
-    loop is a scan (with MJX's while_loop the step waits on the host anyway)."""
-    return task.fixed_solver_loop if setting is None else setting
+def resets_every_step(setting: bool | None, task, backend: str | None = None) -> bool:
+    """`loop.reset_every_step` for the task config `task` on `backend` (default: jax's): the setting, or where
+    None, on where a conditional is a host sync (not the CPU, where skipping the reset work is the cheaper) and
+    the task's solver loop is a scan (with MJX's while_loop the step waits on the host anyway)."""
+    if setting is not None:
+        return setting
+    if backend is None:
+        import jax
+
+        backend = jax.default_backend()
+    return backend != "cpu" and task.fixed_solver_loop
 
 
 def override_keys(cfg: ExperimentConfig) -> list[str]:

@@ -284,9 +284,9 @@ def test_a_saved_config_without_a_newer_field_compares_at_its_default():
     assert ckpt.config_differences(old, other.to_dict()) == [
         ("loop.warmup_steps", cfg.loop.warmup_steps, cfg.loop.warmup_steps + 1)]
     # how the autoreset skips its work is not what the run computes (the same episodes)
-    assert cfg.loop.reset_every_step is True  # the arms' default since 2026-12-23: runs saved before have False
-    cond = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=False))
-    assert ckpt.config_differences(cond.to_dict(), cfg.to_dict()) == []
+    # its default depends on the machine (on a GPU for the arms, never on the CPU): a run resumes on either
+    on, off = (dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=v)) for v in (True, False))
+    assert ckpt.config_differences(off.to_dict(), on.to_dict()) == []
     old["loop"]["no_such_field"] = 1  # a field this code does not know still shows
     assert ckpt.config_differences(old, cfg.to_dict()) == [("loop.no_such_field", 1, None)]
 

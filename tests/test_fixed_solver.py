@@ -3,6 +3,8 @@
 conditional (`loop.reset_every_step`). That both change nothing else, the same physics and the same episodes, is
 tests/test_envs.py's, beside the rollouts they are compared with."""
 
+import dataclasses
+
 import jax
 import pytest
 
@@ -40,12 +42,12 @@ def test_no_while_loop_is_left_in_reset_or_step(name):
 
 
 @pytest.mark.parametrize("algo", ["sac", "sac_actrepeat", "hidio"])
-def test_an_arm_training_chunk_waits_on_the_host_nowhere(algo):
+def test_an_arm_training_chunk_on_a_gpu_waits_on_the_host_nowhere(algo):
     # On a GPU, XLA copies the predicate of a data-dependent while loop (every iteration) or of an unbatched
     # conditional to the host and waits. The updates select instead of branching (sac.update_if); the arms run
-    # the solver loop as a scan and so, by default, draw the reset on every step instead of the autoreset's
-    # conditional (loop.reset_every_step None). Traced only, from the state's shapes.
-    def waits(fixed: bool, reset_every_step: bool | None = None) -> tuple[int, int]:
+    # the solver loop as a scan and so, on a GPU by default, draw the reset on every step instead of the
+    # autoreset's conditional (loop.reset_every_step None, the next test). Traced only, from the state's shapes.
+    def waits(fixed: bool, reset_every_step: bool) -> tuple[int, int]:
         small = {"loop.num_envs": 4, "loop.rollout_length": 3, "loop.updates_per_iteration": 2,
                  "loop.iterations_per_call": 2, "loop.replay_size": 1024, "sac.batch_size": 8,
                  "loop.reset_every_step": reset_every_step}
@@ -54,21 +56,28 @@ def test_an_arm_training_chunk_waits_on_the_host_nowhere(algo):
         jaxpr = jax.make_jaxpr(trainer._chunk)(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
         return count_primitives(jaxpr, "while"), count_primitives(jaxpr, "cond")
 
-    assert waits(fixed=True) == (0, 0)
+    assert waits(fixed=True, reset_every_step=True) == (0, 0)
     # The counts see what the options remove: the autoreset's conditional, one per env step ...
     assert waits(fixed=True, reset_every_step=False) == (0, 1)
-    # ... and with MJX's own solver loop, its while_loop, where the default keeps the conditional (the step
-    # waits on the host anyway: GoalTask's and KickBall's default).
-    assert waits(fixed=False) == (1, 1)
+    # ... and MJX's own solver loop, its while_loop (GoalTask's and KickBall's default).
+    assert waits(fixed=False, reset_every_step=False) == (1, 1)
 
 
-def test_the_reset_is_drawn_every_step_by_default_where_the_solver_loop_is_a_scan():
+def test_the_reset_is_drawn_every_step_by_default_on_a_gpu_where_the_solver_loop_is_a_scan():
+    tasks = {n: envs_mjx.config_class(n)() for n in envs_mjx.NAMES}
+    on_gpu = {n: config_lib.resets_every_step(None, t, "gpu") for n, t in tasks.items()}
+    assert on_gpu == {"pusher": True, "reacher": True, "goal_task": False, "kick_ball": False}
+    assert not any(config_lib.resets_every_step(None, t, "cpu") for t in tasks.values())
+    assert config_lib.resets_every_step(False, tasks["reacher"], "gpu") is False  # a setting wins
+    assert config_lib.resets_every_step(True, tasks["goal_task"], "cpu") is True
+    scan = dataclasses.replace(tasks["goal_task"], fixed_solver_loop=True)
+    assert config_lib.resets_every_step(None, scan, "gpu") is True
+
+    # experiment_config resolves it for this machine (a CPU here), so that config.json says what ran.
     def every(name, overrides=None, env_overrides=None):
         return config_lib.experiment_config(name, "sac", overrides, env_overrides).loop.reset_every_step
 
-    assert {n: every(n) for n in envs_mjx.NAMES} == {
-        "pusher": True, "reacher": True, "goal_task": False, "kick_ball": False}
-    assert every("reacher", env_overrides={"fixed_solver_loop": False}) is False
-    assert every("goal_task", env_overrides={"fixed_solver_loop": True}) is True
-    assert every("reacher", {"loop.reset_every_step": "false"}) is False  # a setting wins
-    assert every("goal_task", {"loop.reset_every_step": "true"}) is True
+    assert every("reacher") is (jax.default_backend() != "cpu")
+    assert every("goal_task") is False
+    assert every("reacher", {"loop.reset_every_step": "true"}) is True
+    assert every("reacher", {"loop.reset_every_step": "false"}) is False
