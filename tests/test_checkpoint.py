@@ -283,8 +283,8 @@ def test_a_saved_config_without_a_newer_field_compares_at_its_default():
     other = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, warmup_steps=cfg.loop.warmup_steps + 1))
     assert ckpt.config_differences(old, other.to_dict()) == [
         ("loop.warmup_steps", cfg.loop.warmup_steps, cfg.loop.warmup_steps + 1)]
-    # how the autoreset skips its work is not what the run computes (the same episodes)
-    # its default depends on the machine (on a GPU for the arms, never on the CPU): a run resumes on either
+    # how the autoreset skips its work is not what the run computes (the same episodes), and its default depends
+    # on the machine (on a GPU for the arms, never on the CPU): a run resumes under either
     on, off = (dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, reset_every_step=v)) for v in (True, False))
     assert ckpt.config_differences(off.to_dict(), on.to_dict()) == []
     old["loop"]["no_such_field"] = 1  # a field this code does not know still shows

@@ -60,10 +60,12 @@ def test_a_window_can_hold_some_entries_at_its_last_step_alone():
     buf = _filled(rows=5, inserts=7)
     key = jax.random.PRNGKey(3)
     full = rb.sample_windows(buf, key, 64, 3)
-    part = jax.jit(rb.sample_windows, static_argnums=(2, 3, 5))(buf, key, 64, 3, None, ("env",))
-    np.testing.assert_array_equal(part["t"], full["t"])  # the same draw
-    assert part["env"].shape == (64, 1)
-    np.testing.assert_array_equal(part["env"], full["env"][:, -1:])
+    # "t" changes along a window (an env's index does not), so only its last row passes
+    part = jax.jit(rb.sample_windows, static_argnums=(2, 3, 5))(buf, key, 64, 3, None, ("t",))
+    for name in ("env", "x"):  # the same draw
+        np.testing.assert_array_equal(part[name], full[name])
+    assert part["t"].shape == (64, 1)
+    np.testing.assert_array_equal(part["t"], full["t"][:, -1:])
     with pytest.raises(ValueError, match=r"\['nope'\], not entries of the replay; valid: \['env', 't', 'x'\]"):
         rb.sample_windows(buf, key, 64, 3, last_only=("nope",))
 
