@@ -91,31 +91,35 @@ def _busy(intervals: list[tuple[float, float]]) -> float:
     return total
 
 
-def summarise(events: list[dict], per: float, unit: str, top: int = 60) -> dict:
-    """Device time per `unit` (events / per): span, busy, idle share, kernels, by kind and the top ops."""
+def summarise(events: list[dict], per: float, unit: str, top: int = 60, instructions: bool = False) -> dict:
+    """Device time per `unit` (events / per): span, busy, idle share, kernels, by kind and the top ops.
+    instructions: ops keyed by HLO instruction (fusion.123, not fusion), each with the first event's profiler
+    arguments, to be read beside an HLO dump (XLA_FLAGS=--xla_dump_to=...) of the same program."""
     if not events:
         raise ValueError("the trace holds no device events (is the profiler's device tracer, CUPTI, present?)")
     iv = [(float(e["ts"]), float(e["ts"]) + float(e["dur"])) for e in events]
     span = max(b for _, b in iv) - min(a for a, _ in iv)
     busy = _busy(iv)
     kinds = collections.defaultdict(lambda: [0, 0.0])
-    ops = collections.defaultdict(lambda: [0, 0.0, ""])
+    ops = collections.defaultdict(lambda: [0, 0.0, "", None])
     for e in events:
         name = e.get("name", "")
         op = e.get("args", {}).get("hlo_op") or name
         k = kind_of(f"{name} {op}")
         kinds[k][0] += 1
         kinds[k][1] += float(e["dur"])
-        key = re.sub(r"\.\d+$", "", op)
+        key = op if instructions else re.sub(r"\.\d+$", "", op)
         ops[key][0] += 1
         ops[key][1] += float(e["dur"])
         ops[key][2] = k
+        if instructions and ops[key][3] is None:
+            ops[key][3] = {a: str(v)[:300] for a, v in e.get("args", {}).items()}
     ranked = sorted(ops.items(), key=lambda kv: -kv[1][1])[:top]
     return {"unit": unit, "per": per, "span_us": span / per, "busy_us": busy / per, "idle_share": 1 - busy / span,
             "kernels": len(events) / per,
             "kinds": {k: {"us": v[1] / per, "kernels": v[0] / per} for k, v in sorted(kinds.items())},
-            "top": [{"op": k, "kind": v[2], "us": v[1] / per, "kernels": v[0] / per, "mean_us": v[1] / v[0]}
-                    for k, v in ranked]}
+            "top": [{"op": k, "kind": v[2], "us": v[1] / per, "kernels": v[0] / per, "mean_us": v[1] / v[0],
+                     **({"args": v[3]} if instructions else {})} for k, v in ranked]}
 
 
 def trace_call(fn, make_args) -> list[dict]:
@@ -141,7 +145,7 @@ def profile_learner(task, algo, batch, updates, overrides) -> dict:
     return summarise(events, updates, "update")
 
 
-def profile_loop(task, algo, num_envs, batch, ratio, overrides) -> dict:
+def profile_loop(task, algo, num_envs, batch, ratio, overrides, instructions: bool = False) -> dict:
     cfg = loop_bench.loop_config(task, algo, num_envs, batch, ratio, 1 << 19, 8, overrides)
     trainer = build(cfg).trainer
     state, _ = trainer.chunk(trainer.init(jax.random.PRNGKey(0)))  # compile, warm-up, the first updates
@@ -150,7 +154,7 @@ def profile_loop(task, algo, num_envs, batch, ratio, overrides) -> dict:
     steps = trainer.scan_iterations * cfg.loop.rollout_length * num_envs
     events = trace_call(lambda s: trainer.chunk(s)[0].env_steps,  # the chunk donates its state: a copy per call
                         lambda: (jax.tree_util.tree_map(lambda x: x.copy(), state),))
-    return summarise(events, steps, "env step")
+    return summarise(events, steps, "env step", top=100000 if instructions else 60, instructions=instructions)
 
 
 def profile_brax(task, num_envs, batch, ratio, overrides) -> dict:
@@ -204,6 +208,9 @@ def main(argv=None):
     p.add_argument("--updates", type=int, default=64, help="updates scanned in the traced learner call")
     p.add_argument("--top", type=int, default=12, help="ops listed per profile")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
+    p.add_argument("--instructions", action="store_true",
+                   help="loop: every op by HLO instruction with its profiler arguments, not the top ops by kind of "
+                        "fusion (rows keyed .../instructions)")
     args = p.parse_args(argv)
     task = envs_mjx.canonical_name(args.task)
     overrides = parse_sets(args.set, "--set")
@@ -221,11 +228,11 @@ def main(argv=None):
         if what == "learner":
             s = profile_learner(task, algo, args.batch, args.updates, overrides)
         elif what == "loop":
-            s = profile_loop(task, algo, args.num_envs, args.batch, args.ratio, overrides)
+            s = profile_loop(task, algo, args.num_envs, args.batch, args.ratio, overrides, args.instructions)
         else:
             s = profile_brax(task, args.num_envs, args.batch, args.ratio, overrides)
         key = f"{task}/{what}/{algo}/{args.num_envs}envs/batch{args.batch}" + (
-            "" if what == "learner" else f"/ratio{args.ratio:g}")
+            "" if what == "learner" else f"/ratio{args.ratio:g}") + ("/instructions" if args.instructions else "")
         out["rows"][key] = {**s, "command": command, "overrides": {k: str(v) for k, v in overrides.items()}}
         write_json(f"profile_{tag}.json", out)
         shown.append((f"{what} {algo}", s))
