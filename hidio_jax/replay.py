@@ -158,12 +158,17 @@ def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
 
 
 def sample_env_ring(ring: EnvRing, key: jax.Array, batch: int):
-    """Uniform over all held records: an env with probability size[n] / sum(size), then a row of it."""
-    ke, kr = jax.random.split(key)
-    total = jnp.maximum(jnp.sum(ring.size), 1)
-    env = jax.random.choice(ke, ring.size.shape[0], (batch,), p=ring.size / total)
+    """Uniform over all held records: record i of the sum(size) held, counted env by env, is the env whose
+    cumulative size first exceeds i, at logical row i - (records of the envs before it).
+
+    The search is unrolled (log2(num_envs) steps of straight-line code that XLA fuses): jax.random.choice's
+    default search is a while loop, 46 kernels of each iteration of HIDIO's Reacher loop at 1024 envs (a profile
+    on one H200, 2026-12-23), a fifth of all the kernels it has beyond our SAC's."""
+    cum = jnp.cumsum(ring.size)
+    i = jax.random.randint(key, (batch,), 0, jnp.maximum(cum[-1], 1))
+    env = jnp.minimum(jnp.searchsorted(cum, i, side="right", method="scan_unrolled"), ring.size.shape[0] - 1)
     size = jnp.maximum(ring.size[env], 1)
-    logical = jax.random.randint(kr, (batch,), 0, size)
+    logical = i - (cum[env] - ring.size[env])
     row = (ring.pos[env] - size + logical) % ring.capacity
     return jax.tree_util.tree_map(lambda x: x[row, env], ring.data)
 

@@ -77,3 +77,21 @@ def test_sampling_is_uniform_over_valid_steps_and_envs():
     assert set(counts) == {(t, e) for t in range(3, 8) for e in range(N_ENVS)}
     # Expected 2000 per cell, binomial std about 42: a 7-sigma band.
     assert all(1700 < c < 2300 for c in counts.values()), counts
+
+
+def test_env_ring_keeps_each_envs_records_in_order_and_samples_them_uniformly():
+    """Per-env rings of different fill (one empty, one wrapped round): every sample is a held record, each held
+    record about equally often, whatever its env holds."""
+    n, capacity = 4, 3
+    ring = rb.init_env_ring({"t": jnp.zeros(n, jnp.int32), "env": jnp.zeros(n, jnp.int32)}, rows=5,
+                            capacity=capacity)
+    t = jnp.arange(6)[:, None] * jnp.ones((1, n), jnp.int32)
+    valid = jnp.asarray([[1, 1, 0, 1], [0, 1, 0, 1], [0, 0, 0, 1], [0, 1, 0, 1], [0, 0, 0, 1], [0, 0, 0, 0]])
+    ring = rb.insert_masked(ring, {"t": t, "env": jnp.ones((6, 1), jnp.int32) * jnp.arange(n)[None]}, valid)
+    np.testing.assert_array_equal(ring.size, [1, 3, 0, 3])  # env 3 wrote 5 into a ring of 3: times 2, 3, 4 held
+    held = {(0, 0), (1, 0), (1, 1), (1, 3), (3, 2), (3, 3), (3, 4)}  # (env, time)
+    s = jax.jit(rb.sample_env_ring, static_argnums=2)(ring, jax.random.PRNGKey(0), 14000)
+    counts = collections.Counter(zip(np.asarray(s["env"]).tolist(), np.asarray(s["t"]).tolist(), strict=True))
+    assert set(counts) == held
+    # Expected 2000 per record, binomial std about 40: a 7-sigma band.
+    assert all(1720 < c < 2280 for c in counts.values()), counts

@@ -19,7 +19,8 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
   insert = the ring write alone; sample = the replay gathers of u updates alone; learner = u updates alone
   (gathers included). physics = collect - insert, updates = learner - sample, overhead = full - collect - learner.
 - `--mesh`: the same step through the multi-device code path on a 1-device mesh (issue #9: no slowdown).
-- raw: random actions through the batch env, jit(scan(step)) (experiments/bench/envs.py), the ceiling.
+- raw: random actions through the batch env, jit(scan(step)) (experiments/bench/envs.py), the ceiling: the faster
+  of its two autoresets (the conditional, a reset drawn every step), both recorded.
 - `--brax`: brax's SAC trainer on the same env, envs, batch, updates per env step, nets, replay and observation
   normalisation (our SAC config's `sac.normalize_observations`, `--set` included), run past the point where its
   replay is full (its insert then rolls the whole buffer every step); its own 'training/sps' of the last epoch, a
@@ -347,10 +348,19 @@ def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tupl
         write_json(f"perf_{tag}.json", headline(out))  # after every row: a command cut short keeps its figures
 
     if args.raw:
-        r = raw_env(task, num_envs, 200, **args.env_overrides)
+        # The ceiling is the faster of the env's two autoresets (a conditional reset where an env finished, or a
+        # reset drawn on every step), as a loop may use either (loop.reset_every_step); which wins depends on
+        # the host as much as the card: the conditional waits on it every step.
+        both = {every: raw_env(task, num_envs, 200, reset_every_step=every, **args.env_overrides)
+                for every in (False, True)}
+        best = max(both, key=lambda every: both[every]["env_steps_per_s"])
+        r = {**both[best], "reset_every_step": best,
+             **{f"env_steps_per_s_reset_every_step_{str(e).lower()}": v["env_steps_per_s"] for e, v in both.items()}}
         record("raw", 0, r)
         table.append(("raw env", num_envs, "", r["env_steps_per_s"]))
-        print(f"raw env {num_envs} envs: {r['env_steps_per_s']:,.0f} env steps/s", flush=True)
+        print(f"raw env {num_envs} envs: {r['env_steps_per_s']:,.0f} env steps/s (conditional reset "
+              f"{both[False]['env_steps_per_s']:,.0f}, reset every step {both[True]['env_steps_per_s']:,.0f})",
+              flush=True)
     for algo in args.algos.split(","):
         for r in bench_algo(task, algo, num_envs, args, overrides):
             record(algo, r["replay_ratio"], r)
