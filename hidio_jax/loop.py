@@ -169,6 +169,13 @@ class Trainer:
 
     def _chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
         TRACE_COUNTS["chunk"] += 1
+        stream = getattr(self.agent, "scheduler_stream", 0)
+        if stream and jax.default_backend() == "gpu":
+            # Seen on one H200, jax 0.11.2, 2026-12-23 (Reacher, 1024 envs): XLA's stream assignment refuses the
+            # annotated call inside the chunk's loops ("No ExecutionStreamId found for call-start ... only
+            # reachable through embedded calls"). A scan of updates alone (experiments/bench/learner.py) compiles.
+            raise ValueError(f"hidio.scheduler_stream={stream} does not compile inside the training loop on a GPU "
+                             "(XLA finds no stream for the annotated call in the chunk's loops): set it to 0")
         return jax.lax.scan(lambda s, _: self.iteration(s), ts, None, length=self.scan_iterations)
 
     def _sharded_chunk(self, ts: TrainState) -> tuple[TrainState, dict]:

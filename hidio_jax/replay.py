@@ -138,23 +138,22 @@ def init_env_ring(example, rows: int, capacity: int | None = None) -> EnvRing:
 
 
 def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
-    """Append, per env, the rows of a [R, num_envs, ...] chunk where valid [R, num_envs] is set, in time order."""
-    envs = jnp.arange(valid.shape[1])
+    """Append, per env, the rows of a [R, num_envs, ...] chunk where valid [R, num_envs] is set, in time order.
 
-    def one(r, xs):
-        row, ok = xs
-        ok = ok > 0
-
-        def put(buf, x):
-            keep = buf[r.pos, envs]
-            mask = ok.reshape(ok.shape + (1,) * (x.ndim - 1))
-            return buf.at[r.pos, envs].set(jnp.where(mask, x.astype(buf.dtype), keep))
-
-        data = jax.tree_util.tree_map(put, r.data, row)
-        pos = jnp.where(ok, (r.pos + 1) % ring.capacity, r.pos)
-        return r.replace(data=data, pos=pos, size=jnp.where(ok, jnp.minimum(r.size + 1, ring.capacity), r.size)), None
-
-    return jax.lax.scan(one, ring, (chunk, valid))[0]
+    One scatter per leaf for the whole chunk, not a step at a time: record t of env n goes to its head plus the
+    records it made before t in this chunk. Rows that record nothing go out of bounds and are dropped (no read of
+    the old row, no select); of an env's records beyond `capacity` in one chunk only the last `capacity` are
+    written, as appending them one by one would leave them."""
+    ok = valid > 0
+    made = jnp.cumsum(ok.astype(jnp.int32), axis=0)  # [R, N]: env n's records in this chunk up to row t
+    total = made[-1]
+    kept = ok & (made > total[None] - ring.capacity)
+    at = jnp.where(kept, (ring.pos[None] + made - 1) % ring.capacity, ring.rows)
+    envs = jnp.broadcast_to(jnp.arange(ok.shape[1])[None], ok.shape)
+    data = jax.tree_util.tree_map(lambda buf, x: buf.at[at, envs].set(x.astype(buf.dtype), mode="drop"),
+                                  ring.data, chunk)
+    return ring.replace(data=data, pos=(ring.pos + total) % ring.capacity,
+                        size=jnp.minimum(ring.size + total, ring.capacity))
 
 
 def sample_env_ring(ring: EnvRing, key: jax.Array, batch: int):

@@ -329,3 +329,17 @@ def test_pretrain_steps_are_checked():
     # Without pre-training the state has no clock (that a clock at 0 is joint training: tests/test_sweep.py).
     assert HIDIOAgent.from_config(config_lib.experiment_config("reacher", "hidio"), 4, 2).init(
         jax.random.PRNGKey(0)).pretrain is None
+
+
+def test_scheduler_stream_in_the_training_loop_is_refused_on_a_gpu(monkeypatch):
+    """XLA does not compile the stream-annotated scheduler update inside the chunk's loops on a GPU: the trace
+    says so and names the setting, rather than XLA's stream-assignment error after minutes of compiling."""
+    import hidio_jax.loop as loop_lib
+    from hidio_jax.experiment import build
+
+    cfg = config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": 1, "loop.num_envs": 2,
+                                                           "loop.iterations_per_call": 1})
+    trainer = build(cfg).trainer
+    monkeypatch.setattr(loop_lib.jax, "default_backend", lambda: "gpu")
+    with pytest.raises(ValueError, match="hidio.scheduler_stream=1 does not compile inside the training loop"):
+        trainer._chunk(None)  # refused before the state is read: the first thing the chunk's trace does

@@ -95,3 +95,25 @@ def test_env_ring_keeps_each_envs_records_in_order_and_samples_them_uniformly():
     assert set(counts) == held
     # Expected 2000 per record, binomial std about 40: a 7-sigma band.
     assert all(1720 < c < 2280 for c in counts.values()), counts
+
+
+def test_env_ring_insert_matches_appending_each_record_in_turn():
+    """Chunks with random masks, some holding more records of an env than the ring's capacity, against a plain
+    per-env ring written one record at a time."""
+    n, rows, capacity, r = 3, 6, 4, 7
+    rng = np.random.default_rng(0)
+    ring = rb.init_env_ring({"v": jnp.zeros((n, 2), jnp.float32)}, rows=rows, capacity=capacity)
+    insert = jax.jit(rb.insert_masked)
+    ref, pos, size = np.zeros((rows, n, 2), np.float32), np.zeros(n, int), np.zeros(n, int)
+    for _ in range(5):
+        valid = (rng.random((r, n)) < [0.2, 0.6, 1.0]).astype(np.float32)
+        v = rng.standard_normal((r, n, 2)).astype(np.float32)
+        ring = insert(ring, {"v": jnp.asarray(v)}, jnp.asarray(valid))
+        for t in range(r):
+            for e in range(n):
+                if valid[t, e]:
+                    ref[pos[e], e] = v[t, e]
+                    pos[e], size[e] = (pos[e] + 1) % capacity, min(size[e] + 1, capacity)
+        np.testing.assert_array_equal(ring.pos, pos)
+        np.testing.assert_array_equal(ring.size, size)
+        np.testing.assert_array_equal(ring.data["v"], ref)
