@@ -32,7 +32,7 @@ from hidio_jax import parallel
 from hidio_jax.config import ExperimentConfig
 from hidio_jax.evaluate import eval_key, make_evaluator
 from hidio_jax.experiment import build
-from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState, once_options
+from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState, once_options, scan_packed
 
 VARYING = ("loop.seed", "hidio.option_length", "hidio.feature", "hidio.shortsighted", "hidio.pretrain_steps")
 
@@ -130,7 +130,7 @@ class BatchedRuns:
     def _chunk(self, ts: TrainState):
         TRACE_COUNTS["batched_chunk"] += 1
         iteration = jax.vmap(self.trainer.iteration)
-        return jax.lax.scan(lambda s, _: iteration(s), ts, None, length=self.trainer.scan_iterations)
+        return scan_packed(lambda s, _: iteration(s), ts, None, length=self.trainer.scan_iterations)
 
     def eval_keys(self, env_steps: int) -> jax.Array:
         """Each run's eval key, as `hidio_jax.train.run` draws it for that run alone."""

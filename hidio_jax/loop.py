@@ -136,7 +136,7 @@ class Trainer:
         def step(c, k):
             return self._rollout_step(agent_state, *c, k, random)
 
-        return jax.lax.scan(step, (ts.env_state, ts.carry), jax.random.split(key, self.rollout_length))
+        return scan_packed(step, (ts.env_state, ts.carry), jax.random.split(key, self.rollout_length))
 
     def iteration_inputs(self, ts: TrainState):
         """What an iteration from ts draws first -> (the state's next key, this device's rollout key and update
@@ -176,7 +176,7 @@ class Trainer:
             # reachable through embedded calls"). A scan of updates alone (experiments/bench/learner.py) compiles.
             raise ValueError(f"hidio.scheduler_stream={stream} does not compile inside the training loop on a GPU "
                              "(XLA finds no stream for the annotated call in the chunk's loops): set it to 0")
-        return jax.lax.scan(lambda s, _: self.iteration(s), ts, None, length=self.scan_iterations)
+        return scan_packed(lambda s, _: self.iteration(s), ts, None, length=self.scan_iterations)
 
     def _sharded_chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
         fn = self._cache.get("sharded_chunk")
@@ -295,16 +295,49 @@ def _prefer(compiled, jitted):
     return call
 
 
+
+def scan_packed(body, init, xs=None, length: int | None = None):
+    """jax.lax.scan whose body's small outputs (scalars, or per-run vectors of a batched group) travel stacked, one
+    array per dtype and shape: at every step the loop then writes one slice of a [T, ..., n] buffer instead of a
+    [T, ...] buffer per output, which on a GPU is a kernel each (a profile of HIDIO's Reacher loop, one H200,
+    2026-12-23: 27 such writes per iteration, most of them metrics). The same outputs, split back after the
+    loop; larger ones (replay records) are scanned as they are."""
+    layout = {}
+
+    def step(c, x):
+        c, ys = body(c, x)
+        leaves, treedef = jax.tree_util.tree_flatten(ys)
+        groups = {}
+        for i, v in enumerate(leaves):
+            if jnp.ndim(v) <= 1 and jnp.size(v) <= _PACKED_SIZE:
+                groups.setdefault((jnp.result_type(v).name, jnp.shape(v)), []).append(i)
+        small = {i for idx in groups.values() for i in idx}
+        layout.update(treedef=treedef, groups=groups, small=small, n=len(leaves))
+        packed = [jnp.stack([jnp.asarray(leaves[i], d) for i in idx], axis=-1) for (d, _), idx in groups.items()]
+        return c, (packed, [v for i, v in enumerate(leaves) if i not in small])
+
+    c, (packed, rest) = jax.lax.scan(step, init, xs, length=length)
+    rest = iter(rest)
+    out = [None if i in layout["small"] else next(rest) for i in range(layout["n"])]
+    for stacked, idx in zip(packed, layout["groups"].values(), strict=True):
+        for j, i in enumerate(idx):
+            out[i] = stacked[..., j]
+    return c, jax.tree_util.tree_unflatten(layout["treedef"], out)
+
+
+_PACKED_SIZE = 64  # scan_packed stacks outputs of at most this many elements (a group's per-run metrics)
+
+
 def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: bool = False):
     """n scanned `agent.update`s on one replay -> (state, metrics stacked [n]). presample: every update's gathers
     drawn at once first (one vmapped gather per leaf), with the keys agent.update would split for them; an
     agent's sample may therefore read only state its updates do not change (HIDIO: its option hypers)."""
     keys = jax.random.split(key, n)
     if not presample:
-        return jax.lax.scan(lambda s, k: agent.update(s, replay, k), agent_state, keys)
+        return scan_packed(lambda s, k: agent.update(s, replay, k), agent_state, keys)
     k_sample, k_learn = jnp.moveaxis(jax.vmap(jax.random.split)(keys), 1, 0)
     samples = jax.vmap(lambda k: agent.sample(agent_state, replay, k))(k_sample)
-    return jax.lax.scan(lambda s, x: agent.learn(s, *x), agent_state, (samples, k_learn))
+    return scan_packed(lambda s, x: agent.learn(s, *x), agent_state, (samples, k_learn))
 
 
 def summarize(metrics: dict) -> dict:
