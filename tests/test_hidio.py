@@ -244,7 +244,10 @@ def test_scheduler_on_its_own_stream_is_the_same_update():
     assert '_xla_stream_annotation = "2"' in text
     one = run(agent, state, replay, jax.random.PRNGKey(3), 2, True)
     two = run(streamed, state, replay, jax.random.PRNGKey(3), 2, True)
-    chex.assert_trees_all_close(two, one, rtol=1e-6, atol=1e-6)
+    # The stream's call is a fusion barrier, so XLA rounds the two programs' sums in different orders: on these
+    # synthetic batches (gradients near 1e5) the two agree to a few 1e-6, relative, after two Adam steps (7e-6
+    # since the loop's scans stack their metrics, 2026-12-23). A skipped or differently keyed update is off by O(1).
+    chex.assert_trees_all_close(two, one, rtol=2e-5, atol=1e-6)
     assert float(jnp.max(jnp.abs(one[1]["scheduler_critic_loss"]))) > 0
 
 
