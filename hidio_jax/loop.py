@@ -169,13 +169,7 @@ class Trainer:
 
     def _chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
         TRACE_COUNTS["chunk"] += 1
-        stream = getattr(self.agent, "scheduler_stream", 0)
-        if stream and jax.default_backend() == "gpu":
-            # Seen on one H200, jax 0.11.2, 2026-12-23 (Reacher, 1024 envs): XLA's stream assignment refuses the
-            # annotated call inside the chunk's loops ("No ExecutionStreamId found for call-start ... only
-            # reachable through embedded calls"). A scan of updates alone (experiments/bench/learner.py) compiles.
-            raise ValueError(f"hidio.scheduler_stream={stream} does not compile inside the training loop on a GPU "
-                             "(XLA finds no stream for the annotated call in the chunk's loops): set it to 0")
+        refuse_scheduler_stream_on_gpu(self.agent)
         return scan_packed(lambda s, _: self.iteration(s), ts, None, length=self.scan_iterations)
 
     def _sharded_chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
@@ -294,6 +288,19 @@ def _prefer(compiled, jitted):
 
     return call
 
+def refuse_scheduler_stream_on_gpu(agent) -> None:
+    """Raise where the agent puts its scheduler's update on a stream of its own and the chunk is traced for a GPU.
+
+    Seen on one H200, jax 0.11.2, 2026-12-23 (Reacher, 1024 envs): XLA's stream assignment refuses the annotated
+    call inside the chunk's loops ("No ExecutionStreamId found for call-start ... only reachable through embedded
+    calls"). Called by every training chunk (Trainer's, BatchedRuns')."""
+    stream = getattr(agent, "scheduler_stream", 0)
+    if stream and jax.default_backend() == "gpu":
+        raise ValueError(f"hidio.scheduler_stream={stream} does not compile inside the training loop on a GPU "
+                         "(XLA finds no stream for the annotated call in the chunk's loops): set it to 0")
+
+
+_PACKED_SIZE = 64  # scan_packed stacks outputs of at most this many elements (a group's per-run metrics)
 
 
 def scan_packed(body, init, xs=None, length: int | None = None):
@@ -313,7 +320,7 @@ def scan_packed(body, init, xs=None, length: int | None = None):
                 groups.setdefault((jnp.result_type(v).name, jnp.shape(v)), []).append(i)
         small = {i for idx in groups.values() for i in idx}
         layout.update(treedef=treedef, groups=groups, small=small, n=len(leaves))
-        packed = [jnp.stack([jnp.asarray(leaves[i], d) for i in idx], axis=-1) for (d, _), idx in groups.items()]
+        packed = [jnp.stack([leaves[i] for i in idx], axis=-1) for idx in groups.values()]
         return c, (packed, [v for i, v in enumerate(leaves) if i not in small])
 
     c, (packed, rest) = jax.lax.scan(step, init, xs, length=length)
@@ -323,9 +330,6 @@ def scan_packed(body, init, xs=None, length: int | None = None):
         for j, i in enumerate(idx):
             out[i] = stacked[..., j]
     return c, jax.tree_util.tree_unflatten(layout["treedef"], out)
-
-
-_PACKED_SIZE = 64  # scan_packed stacks outputs of at most this many elements (a group's per-run metrics)
 
 
 def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: bool = False):

@@ -91,7 +91,7 @@ def _busy(intervals: list[tuple[float, float]]) -> float:
     return total
 
 
-def summarise(events: list[dict], per: float, unit: str, top: int = 60, instructions: bool = False) -> dict:
+def summarise(events: list[dict], per: float, unit: str, top: int | None = 60, instructions: bool = False) -> dict:
     """Device time per `unit` (events / per): span, busy, idle share, kernels, by kind and the top ops.
     instructions: ops keyed by HLO instruction (fusion.123, not fusion), each with the first event's profiler
     arguments, to be read beside an HLO dump (XLA_FLAGS=--xla_dump_to=...) of the same program."""
@@ -154,7 +154,7 @@ def profile_loop(task, algo, num_envs, batch, ratio, overrides, instructions: bo
     steps = trainer.scan_iterations * cfg.loop.rollout_length * num_envs
     events = trace_call(lambda s: trainer.chunk(s)[0].env_steps,  # the chunk donates its state: a copy per call
                         lambda: (jax.tree_util.tree_map(lambda x: x.copy(), state),))
-    return summarise(events, steps, "env step", top=100000 if instructions else 60, instructions=instructions)
+    return summarise(events, steps, "env step", top=None if instructions else 60, instructions=instructions)
 
 
 def profile_brax(task, num_envs, batch, ratio, overrides) -> dict:
