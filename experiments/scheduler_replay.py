@@ -36,7 +36,7 @@ def ordered_options(ring) -> dict:
     held = int(ring.size.min())
     rows = (ring.pos[None] - held + np.arange(held)[:, None]) % int(ring.capacity)
     envs = np.arange(ring.size.shape[0])[None]
-    return {k: np.asarray(v)[rows, envs] for k, v in ring.data.items()}
+    return {k: np.asarray(v)[rows, envs] for k, v in ring.fields.items()}
 
 
 def replay_report(run_dir: str, goal_reward: float = 0.5) -> dict:

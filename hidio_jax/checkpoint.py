@@ -49,6 +49,23 @@ def _abstract(tree) -> dict:
             for k, x in _flat(tree).items()}
 
 
+def _buffers(fn, replay):
+    from hidio_jax.replay import EnvRing, Replay
+
+    is_buffer = lambda x: isinstance(x, Replay | EnvRing)  # noqa: E731
+    return jax.tree_util.tree_map(lambda r: fn(r) if is_buffer(r) else r, replay, is_leaf=is_buffer)
+
+
+def as_fields(replay):
+    """The replay with each buffer's data as its record's fields, one array each: how saves laid it out until the
+    fields were packed (2026-12-23, hidio_jax/replay.py); their meta has no "replay_leaves"."""
+    return _buffers(lambda r: r.replace(data=r.fields), replay)
+
+
+def as_packed(replay):
+    return _buffers(lambda r: r.replace(data=r.layout.pack(r.data, lead=2)), replay)
+
+
 def checkpoint_dir(run_dir: str) -> str:
     return os.path.join(os.path.abspath(run_dir), "checkpoints")
 
@@ -81,7 +98,8 @@ class Checkpointer:
                  "policy": ocp.args.StandardSave(_flat(policy)),
                  "meta": ocp.args.JsonSave({"config": cfg.to_dict(), "config_hash": cfg.hash(), "versions": versions(),
                                             "env_steps": int(step), "with_replay": bool(with_replay),
-                                            "state_leaves": sorted(body), **(extra_meta or {})})}
+                                            "state_leaves": sorted(body), **(extra_meta or {}),
+                                            **({"replay_leaves": sorted(_flat(state.replay))} if with_replay else {})})}
         if with_replay:
             items["replay"] = ocp.args.StandardSave(_flat(state.replay))
         self.manager.save(int(step), args=ocp.args.Composite(**items))
@@ -234,15 +252,24 @@ def restore(path: str, template, cfg: config_lib.ExperimentConfig, runs: list[di
     body = template.replace(replay=None)
     check_layout(meta, _flat(body))
     items = {"state": ocp.args.StandardRestore(_abstract(body))}
+    packed = "replay_leaves" in meta
+    saved_replay = template.replay if packed else jax.eval_shape(as_fields, template.replay)
     if meta["with_replay"]:
-        items["replay"] = ocp.args.StandardRestore(_abstract(template.replay))
+        if packed:
+            check_layout(meta, _flat(template.replay), "replay_leaves", "replay")
+        items["replay"] = ocp.args.StandardRestore(_abstract(saved_replay))
     try:
         with ocp.CheckpointManager(meta["dir"]) as mngr:
             out = mngr.restore(meta["step"], args=ocp.args.Composite(**items))
     except Exception as e:
         raise CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} could not be restored "
                               f"({type(e).__name__}: {_clip(str(e))})") from None
-    replay = _unflat(template.replay, out["replay"]) if meta["with_replay"] else template.replay
+    replay = template.replay
+    if meta["with_replay"]:
+        replay = _unflat(saved_replay, out["replay"])
+        if not packed:  # an older save's fields, packed as this code holds them, where the template's buffers lie
+            replay = jax.tree_util.tree_map(lambda x, t: jax.device_put(x, t.sharding), as_packed(replay),
+                                            template.replay)
     return _unflat(body, out["state"]).replace(replay=replay), meta
 
 
@@ -251,18 +278,19 @@ def _clip(text: str, limit: int = 600) -> str:
     return text if len(text) <= limit else text[:limit] + f" ... ({len(text) - limit} more characters)"
 
 
-def check_layout(meta: dict, flat_template: dict) -> None:
-    """Refuse, before reading any array, a checkpoint whose training state has other leaves than this code's (a
-    save from before a field was added, e.g. a task metric), naming a few of them. Saves since 2026-12-21 list
-    their leaves; for an older one, orbax's own structure check (restore) is what refuses it."""
-    saved = meta.get("state_leaves")
+def check_layout(meta: dict, flat_template: dict, key: str = "state_leaves", what: str = "training state") -> None:
+    """Refuse, before reading any array, a checkpoint whose training state (or replay) has other leaves than this
+    code's (a save from before a field was added, e.g. a task metric), naming a few of them. Saves since
+    2026-12-21 list their state's leaves, since 2026-12-23 their replay's; for an older one, orbax's own
+    structure check (restore) is what refuses it."""
+    saved = meta.get(key)
     if saved is None:
         return
     missing, extra = sorted(set(flat_template) - set(saved)), sorted(set(saved) - set(flat_template))
     if missing or extra:
         show = lambda keys: ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")  # noqa: E731
         raise CheckpointError(
-            f"checkpoint {meta['dir']}/{meta['step']} holds a training state laid out by other code: "
+            f"checkpoint {meta['dir']}/{meta['step']} holds a {what} laid out by other code: "
             + "; ".join(part for part in (missing and f"this code has {show(missing)}, which it lacks",
                                           extra and f"it has {show(extra)}, which this code lacks") if part)
             + ". Resume it with the code that wrote it; its policy still evaluates (hidio_jax.eval_checkpoint)")

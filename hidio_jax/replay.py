@@ -1,9 +1,14 @@
-"""On-device replay: a ring buffer laid out time-major per env, [rows, num_envs, ...] for every leaf.
+"""On-device replay: a ring buffer laid out time-major per env, [rows, num_envs, ...] for every field.
 
 Time-major per env means that the consecutive steps of one env are consecutive rows of one column, so a window
 of L steps (HIDIO's option sub-trajectories) is L rows of a column: a cheap gather, never mixing envs. An insert
 writes R rows in place (a ring write under donation, not a copy of the buffer), so its cost does not grow with
 the capacity.
+
+The fields of a record are packed side by side into one array per group ([rows, num_envs, width]; `Layout`), so
+an insert is one write and a sample one gather per group, not one per field: on a GPU each is a kernel, and
+HIDIO's twelve fields made the replay 12% of its step (BENCHMARKS.md, "The whole loop", session 42). `fields`
+gives the buffer back as the record's pytree.
 
 Row bookkeeping: `pos` is the next row to write and `size` the number of valid rows (<= rows). Logical index
 i in [0, size) counts from the oldest valid row; its physical row is (pos - size + i) mod rows.
@@ -11,18 +16,92 @@ i in [0, size) counts from the oldest valid row; its physical row is (pos - size
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import flax.struct
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+FULL, END = "full", "end"  # the parts of a window: every row, or its last row alone (`init`'s end_only)
+
+
+@dataclasses.dataclass(frozen=True)
+class Slot:
+    group: str
+    start: int
+    stop: int
+    shape: tuple[int, ...]  # the field's own shape, past the [rows, num_envs] (or [B, ...]) leading axes
+    dtype: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """Where each field of a record lies in the packed groups. A group holds the fields of one part (FULL or END)
+    whose dtypes share a storage dtype: every 4-byte dtype is stored as float32 (int32 bit for bit, by bitcast),
+    any other in a group of its own dtype. Static (hashable): it travels as pytree metadata, not as data."""
+
+    treedef: Any
+    slots: tuple[Slot, ...]
+    groups: tuple[tuple[str, str, int], ...]  # (name, storage dtype, width)
+
+    def pack(self, tree, lead: int) -> dict:
+        """The fields of `tree` (leaves [*lead axes, *field shape]) side by side, {group: [*lead, width]}."""
+        leaves = self.treedef.flatten_up_to(tree)
+        parts: dict[str, list] = {name: [] for name, _, _ in self.groups}
+        storage = {name: dt for name, dt, _ in self.groups}
+        for slot, x in zip(self.slots, leaves, strict=True):
+            x = jnp.asarray(x).astype(slot.dtype)
+            x = x.reshape(*x.shape[:lead], slot.stop - slot.start)
+            if x.dtype != storage[slot.group]:
+                x = jax.lax.bitcast_convert_type(x, storage[slot.group])
+            parts[slot.group].append(x)
+        return {name: xs[0] if len(xs) == 1 else jnp.concatenate(xs, axis=-1) for name, xs in parts.items()}
+
+    def unpack(self, packed: dict):
+        """The record's pytree from packed groups [*lead, width] (any leading axes; groups may differ in them)."""
+        out = []
+        for slot in self.slots:
+            x = packed[slot.group][..., slot.start:slot.stop]
+            if x.dtype != slot.dtype:
+                x = jax.lax.bitcast_convert_type(x, slot.dtype)
+            out.append(x.reshape(*x.shape[:-1], *slot.shape))
+        return jax.tree_util.tree_unflatten(self.treedef, out)
+
+
+def layout_of(example, lead: int = 1, end_only: tuple[str, ...] = ()) -> Layout:
+    """The layout of records like `example` (leaves [*lead axes, ...]); the entries of a dict record named in
+    `end_only` go to END groups, which `sample_windows` gathers at a window's last row alone."""
+    if end_only:
+        keys = sorted(example) if isinstance(example, dict) else []
+        unknown = sorted(set(end_only) - set(keys))
+        if unknown:
+            raise ValueError(f"end_only names {unknown}, not entries of the record; valid: {keys}")
+    paths, treedef = jax.tree_util.tree_flatten_with_path(example)
+    slots, width, storage = [], {}, {}
+    for path, x in paths:
+        dt = jnp.dtype(x.dtype)
+        kind = "float32" if dt.itemsize == 4 else dt.name
+        top = getattr(path[0], "key", None) if path else None
+        name = f"{END if top in end_only else FULL}:{kind}"
+        size = int(np.prod(x.shape[lead:], dtype=int))
+        start = width.get(name, 0)
+        slots.append(Slot(name, start, start + size, tuple(x.shape[lead:]), dt.name))
+        width[name], storage[name] = start + size, kind
+    return Layout(treedef, tuple(slots), tuple((n, storage[n], w) for n, w in width.items()))
+
+
+def _empty(layout: Layout, rows: int, num_envs: int) -> dict:
+    return {name: jnp.zeros((rows, num_envs, w), dt) for name, dt, w in layout.groups}
 
 
 @flax.struct.dataclass
 class Replay:
-    data: Any  # pytree; every leaf is [rows, num_envs, ...]
+    data: dict  # the packed groups, each [rows, num_envs, width]
     pos: jax.Array  # int32 scalar
     size: jax.Array  # int32 scalar
+    layout: Layout = flax.struct.field(pytree_node=False, default=None)
 
     @property
     def rows(self) -> int:
@@ -32,18 +111,25 @@ class Replay:
     def num_envs(self) -> int:
         return jax.tree_util.tree_leaves(self.data)[0].shape[1]
 
+    @property
+    def fields(self):
+        """The whole buffer as the record's pytree, leaves [rows, num_envs, ...]."""
+        return self.layout.unpack(self.data)
+
 
 def nbytes(tree) -> int:
     """Bytes held by a replay pytree (one buffer or several)."""
     return sum(x.size * x.dtype.itemsize for x in jax.tree_util.tree_leaves(tree))
 
 
-def init(example, rows: int) -> Replay:
-    """An empty buffer of `rows` time rows for a step pytree `example` whose leaves are [num_envs, ...]."""
+def init(example, rows: int, end_only: tuple[str, ...] = ()) -> Replay:
+    """An empty buffer of `rows` time rows for a step pytree `example` whose leaves are [num_envs, ...]; the
+    entries named in `end_only` are those `sample_windows` gives at a window's last row alone."""
     if rows < 1:
         raise ValueError(f"replay rows must be >= 1, got {rows}")
-    data = jax.tree_util.tree_map(lambda x: jnp.zeros((rows, *x.shape), x.dtype), example)
-    return Replay(data, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+    layout = layout_of(example, 1, end_only)
+    n = jax.tree_util.tree_leaves(example)[0].shape[0]
+    return Replay(_empty(layout, rows, n), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), layout)
 
 
 def insert(replay: Replay, chunk) -> Replay:
@@ -52,8 +138,9 @@ def insert(replay: Replay, chunk) -> Replay:
     if r > replay.rows:
         raise ValueError(f"chunk of {r} rows does not fit a replay of {replay.rows} rows")
     idx = (replay.pos + jnp.arange(r)) % replay.rows
-    data = jax.tree_util.tree_map(lambda buf, x: buf.at[idx].set(x.astype(buf.dtype)), replay.data, chunk)
-    return Replay(data, (replay.pos + r) % replay.rows, jnp.minimum(replay.size + r, replay.rows))
+    packed = replay.layout.pack(chunk, lead=2)
+    data = {name: buf.at[idx].set(packed[name]) for name, buf in replay.data.items()}
+    return replay.replace(data=data, pos=(replay.pos + r) % replay.rows, size=jnp.minimum(replay.size + r, replay.rows))
 
 
 def physical_row(replay: Replay, logical: jax.Array) -> jax.Array:
@@ -74,14 +161,18 @@ def sample_index(replay: Replay, key: jax.Array, batch: int, length=1) -> tuple[
     return end, env
 
 
-def gather(replay: Replay, end: jax.Array, env: jax.Array, length: int | None = None):
-    """Leaves [B, ...] at (end, env), or windows [B, length, ...] whose last entry is the step at `end`."""
+def _gather_packed(replay: Replay, end: jax.Array, env: jax.Array, length: int | None, groups) -> dict:
     if length is None:
         row = physical_row(replay, end)
-        return jax.tree_util.tree_map(lambda x: x[row, env], replay.data)
+        return {g: replay.data[g][row, env] for g in groups}
     offsets = jnp.arange(length) - (length - 1)  # oldest first
     rows = physical_row(replay, end[:, None] + offsets[None])
-    return jax.tree_util.tree_map(lambda x: x[rows, env[:, None]], replay.data)
+    return {g: replay.data[g][rows, env[:, None]] for g in groups}
+
+
+def gather(replay: Replay, end: jax.Array, env: jax.Array, length: int | None = None):
+    """Leaves [B, ...] at (end, env), or windows [B, length, ...] whose last entry is the step at `end`."""
+    return replay.layout.unpack(_gather_packed(replay, end, env, length, replay.data))
 
 
 def sample(replay: Replay, key: jax.Array, batch: int):
@@ -90,24 +181,18 @@ def sample(replay: Replay, key: jax.Array, batch: int):
     return gather(replay, end, env)
 
 
-def sample_windows(replay: Replay, key: jax.Array, batch: int, length: int, valid_length=None,
-                   last_only: tuple[str, ...] = ()):
+def sample_windows(replay: Replay, key: jax.Array, batch: int, length: int, valid_length=None):
     """A uniform batch of windows of `length` consecutive steps of one env, leaves [B, length, ...].
 
     With `valid_length` (<= length, may be traced) the ends are drawn as for windows of that length: only the
     last valid_length rows of each window are sure to hold valid data, the older ones may be any row.
-    The entries of a dict replay named in `last_only` come as windows of their last row alone, [B, 1, ...]: XLA
-    gathers every row of a window even where a slice then keeps only the last (the same draw either way)."""
+    The entries `init` was given as end_only come as windows of their last row alone, [B, 1, ...]: XLA gathers
+    every row of a window even where a slice then keeps only the last (the same draw either way)."""
     end, env = sample_index(replay, key, batch, length if valid_length is None else valid_length)
-    if not last_only:
-        return gather(replay, end, env, length)
-    unknown = sorted(set(last_only) - set(replay.data))
-    if unknown:
-        raise ValueError(f"last_only names {unknown}, not entries of the replay; valid: {sorted(replay.data)}")
-    whole = {k: v for k, v in replay.data.items() if k not in last_only}
-    last = {k: v for k, v in replay.data.items() if k in last_only}
-    return {**gather(replay.replace(data=whole), end, env, length),
-            **gather(replay.replace(data=last), end, env, 1)}
+    full = [g for g in replay.data if g.startswith(FULL)]
+    last = [g for g in replay.data if g.startswith(END)]
+    return replay.layout.unpack({**_gather_packed(replay, end, env, length, full),
+                                 **_gather_packed(replay, end, env, 1, last)})
 
 
 # --- a ring per env, for records that some steps make and others do not (HIDIO's option transitions) ----------
@@ -118,14 +203,20 @@ class EnvRing:
     The ring wraps at `capacity` <= rows, a value rather than a shape, so that runs with different capacities
     share one program (the rows past it stay unused)."""
 
-    data: Any
+    data: dict  # the packed groups, each [rows, num_envs, width]
     pos: jax.Array  # int32 [num_envs]
     size: jax.Array  # int32 [num_envs]
     capacity: jax.Array  # int32 scalar
+    layout: Layout = flax.struct.field(pytree_node=False, default=None)
 
     @property
     def rows(self) -> int:
         return jax.tree_util.tree_leaves(self.data)[0].shape[0]
+
+    @property
+    def fields(self):
+        """The whole ring as the record's pytree, leaves [rows, num_envs, ...]."""
+        return self.layout.unpack(self.data)
 
 
 def init_env_ring(example, rows: int, capacity: int | None = None) -> EnvRing:
@@ -133,14 +224,15 @@ def init_env_ring(example, rows: int, capacity: int | None = None) -> EnvRing:
     if not 1 <= capacity <= rows:
         raise ValueError(f"ring capacity must be in [1, rows={rows}], got {capacity} (rows >= 1 too)")
     n = jax.tree_util.tree_leaves(example)[0].shape[0]
-    data = jax.tree_util.tree_map(lambda x: jnp.zeros((rows, *x.shape), x.dtype), example)
-    return EnvRing(data, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32), jnp.asarray(capacity, jnp.int32))
+    layout = layout_of(example)
+    return EnvRing(_empty(layout, rows, n), jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32),
+                   jnp.asarray(capacity, jnp.int32), layout)
 
 
 def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
     """Append, per env, the rows of a [R, num_envs, ...] chunk where valid [R, num_envs] is set, in time order.
 
-    One scatter per leaf for the whole chunk, not a step at a time: record t of env n goes to its head plus the
+    One scatter per group for the whole chunk, not a step at a time: record t of env n goes to its head plus the
     records it made before t in this chunk. Rows that record nothing go out of bounds and are dropped (no read of
     the old row, no select); of an env's records beyond `capacity` in one chunk only the last `capacity` are
     written, as appending them one by one would leave them."""
@@ -150,8 +242,8 @@ def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
     kept = ok & (made > total[None] - ring.capacity)
     at = jnp.where(kept, (ring.pos[None] + made - 1) % ring.capacity, ring.rows)
     envs = jnp.broadcast_to(jnp.arange(ok.shape[1])[None], ok.shape)
-    data = jax.tree_util.tree_map(lambda buf, x: buf.at[at, envs].set(x.astype(buf.dtype), mode="drop"),
-                                  ring.data, chunk)
+    packed = ring.layout.pack(chunk, lead=2)
+    data = {name: buf.at[at, envs].set(packed[name], mode="drop") for name, buf in ring.data.items()}
     return ring.replace(data=data, pos=(ring.pos + total) % ring.capacity,
                         size=jnp.minimum(ring.size + total, ring.capacity))
 
@@ -169,7 +261,7 @@ def sample_env_ring(ring: EnvRing, key: jax.Array, batch: int):
     size = jnp.maximum(ring.size[env], 1)
     logical = i - (cum[env] - ring.size[env])
     row = (ring.pos[env] - size + logical) % ring.capacity
-    return jax.tree_util.tree_map(lambda x: x[row, env], ring.data)
+    return ring.layout.unpack({name: x[row, env] for name, x in ring.data.items()})
 
 
 def partition_specs(tree, num_envs: int):
@@ -182,9 +274,9 @@ def partition_specs(tree, num_envs: int):
 
     def one(r):
         if isinstance(r, Replay):
-            return Replay(sharded_along(r.data, 1, num_envs), P(), P())
+            return r.replace(data=sharded_along(r.data, 1, num_envs), pos=P(), size=P())
         if isinstance(r, EnvRing):
-            return EnvRing(sharded_along(r.data, 1, num_envs), P(AXIS), P(AXIS), P())
+            return r.replace(data=sharded_along(r.data, 1, num_envs), pos=P(AXIS), size=P(AXIS), capacity=P())
         raise TypeError(f"not a replay member: {type(r).__name__}")
 
     return jax.tree_util.tree_map(one, tree, is_leaf=lambda x: isinstance(x, Replay | EnvRing))

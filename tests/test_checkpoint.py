@@ -261,6 +261,29 @@ def test_a_state_laid_out_by_other_code_is_refused_naming_its_leaves(runs, monke
     assert len(str(e.value)) < 1000
 
 
+def test_a_replay_saved_one_array_per_field_is_read_and_packed(runs, tmp_path):
+    """Saves until 2026-12-23 held the replay one array per field, their meta without "replay_leaves": such a
+    checkpoint restores to the state the packed save of the same step does, bit for bit, and resumes."""
+    full, _ = runs
+    _template.run = full
+    _, template, cfg = _template()
+    state, meta = ckpt.restore(str(full), template, cfg)
+    assert meta["with_replay"] and meta["replay_leaves"] == sorted(ckpt._flat(state.replay))
+    ocp = ckpt._ocp()
+    old_meta = {k: v for k, v in meta.items() if k not in ("replay_leaves", "step", "dir")}
+    with ocp.CheckpointManager(str(tmp_path / "checkpoints"), options=ocp.CheckpointManagerOptions(create=True)) as m:
+        m.save(meta["step"], args=ocp.args.Composite(
+            state=ocp.args.StandardSave(ckpt._flat(state.replace(replay=None))),
+            replay=ocp.args.StandardSave(ckpt._flat(ckpt.as_fields(state.replay))),
+            meta=ocp.args.JsonSave(old_meta)))
+    assert any("['obs']" in k for k in ckpt._flat(ckpt.as_fields(state.replay)))  # the old layout's keys
+    back, _ = ckpt.restore(str(tmp_path), template, cfg)
+    la, lb = jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(back)
+    assert jax.tree_util.tree_structure(state) == jax.tree_util.tree_structure(back) and len(la) == len(lb)
+    for x, y in zip(la, lb, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
 def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):
     from hidio_jax import train
 

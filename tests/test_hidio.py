@@ -178,7 +178,7 @@ def test_shortsighted_bootstrap_masks(shortsighted):
         assert np.all(np.asarray(nxt["steps_left"])[boundary] == K - 1)
         assert np.all(np.asarray(nxt["option"])[boundary] == 0.7)
         assert np.all(np.asarray(nxt["actions"])[boundary] == 0.0)
-    assert np.any(np.asarray(buf.data["termination"]) > 0)
+    assert np.any(np.asarray(buf.fields["termination"]) > 0)
 
 
 def test_intrinsic_rewards_are_relabelled_with_the_current_discriminator():

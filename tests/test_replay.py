@@ -30,7 +30,7 @@ def _filled(rows, inserts, r=2):
 def test_insert_wraps_round_and_overwrites_oldest():
     buf = _filled(rows=5, inserts=3)  # times 0..5 into 5 rows: time 0 overwritten by time 5
     assert int(buf.size) == 5 and int(buf.pos) == 1
-    np.testing.assert_array_equal(buf.data["t"][:, 0], [5, 1, 2, 3, 4])
+    np.testing.assert_array_equal(buf.fields["t"][:, 0], [5, 1, 2, 3, 4])
     logical = rb.gather(buf, jnp.arange(5), jnp.zeros(5, jnp.int32))
     np.testing.assert_array_equal(logical["t"], [1, 2, 3, 4, 5])  # oldest first
 
@@ -58,16 +58,38 @@ def test_windows_are_consecutive_steps_of_one_env(inserts):
 
 def test_a_window_can_hold_some_entries_at_its_last_step_alone():
     buf = _filled(rows=5, inserts=7)
+    part_buf = rb.init(jax.tree_util.tree_map(lambda x: x[0], _chunk(0, 1)), 5, end_only=("t",))
+    for i in range(7):
+        part_buf = rb.insert(part_buf, _chunk(i * 2, 2))
     key = jax.random.PRNGKey(3)
     full = rb.sample_windows(buf, key, 64, 3)
     # "t" changes along a window (an env's index does not), so only its last row passes
-    part = jax.jit(rb.sample_windows, static_argnums=(2, 3, 5))(buf, key, 64, 3, None, ("t",))
+    part = jax.jit(rb.sample_windows, static_argnums=(2, 3))(part_buf, key, 64, 3)
     for name in ("env", "x"):  # the same draw
         np.testing.assert_array_equal(part[name], full[name])
     assert part["t"].shape == (64, 1)
     np.testing.assert_array_equal(part["t"], full["t"][:, -1:])
-    with pytest.raises(ValueError, match=r"\['nope'\], not entries of the replay; valid: \['env', 't', 'x'\]"):
-        rb.sample_windows(buf, key, 64, 3, last_only=("nope",))
+    with pytest.raises(ValueError, match=r"\['nope'\], not entries of the record; valid: \['env', 't', 'x'\]"):
+        rb.init(jax.tree_util.tree_map(lambda x: x[0], _chunk(0, 1)), 5, end_only=("nope",))
+
+
+def test_fields_are_packed_one_array_per_group_and_come_back_bit_for_bit():
+    """Ints share the float32 array by bitcast (NaN bit patterns and extremes included), a 1-byte dtype has its
+    own, the END entries theirs; a chunk written and read back is the chunk, in every field's shape."""
+    rng = np.random.default_rng(1)
+    r, n = 3, 2
+    ints = rng.integers(-2**31, 2**31 - 1, (r, n, 2), dtype=np.int64).astype(np.int32)
+    ints[0, 0] = [0x7FC00001, -1]  # a float32 NaN's bits, all bits set
+    chunk = {"obs": rng.standard_normal((r, n, 2, 3)).astype(np.float32), "k": ints,
+             "flag": rng.random((r, n)) < 0.5, "last": rng.standard_normal((r, n)).astype(np.float32)}
+    buf = rb.init(jax.tree_util.tree_map(lambda x: x[0], chunk), rows=4, end_only=("last",))
+    assert {k: (v.shape, v.dtype.name) for k, v in buf.data.items()} == {
+        "full:float32": ((4, n, 8), "float32"), "full:bool": ((4, n, 1), "bool"), "end:float32": ((4, n, 1), "float32")}
+    buf = jax.jit(rb.insert)(buf, jax.tree_util.tree_map(jnp.asarray, chunk))
+    for k, v in chunk.items():
+        got = np.asarray(buf.fields[k][:r])
+        assert got.dtype == v.dtype and got.shape == v.shape
+        np.testing.assert_array_equal(got.view(np.uint8), v.view(np.uint8))
 
 
 def test_sampling_is_uniform_over_valid_steps_and_envs():
@@ -116,4 +138,34 @@ def test_env_ring_insert_matches_appending_each_record_in_turn():
                     pos[e], size[e] = (pos[e] + 1) % capacity, min(size[e] + 1, capacity)
         np.testing.assert_array_equal(ring.pos, pos)
         np.testing.assert_array_equal(ring.size, size)
-        np.testing.assert_array_equal(ring.data["v"], ref)
+        np.testing.assert_array_equal(ring.fields["v"], ref)
+
+
+def _count(jaxpr, name: str) -> int:
+    """Equations of primitive `name` in a jaxpr, its sub-jaxprs (pjit, scan, cond bodies) included."""
+    n = 0
+    for eqn in jaxpr.eqns:
+        n += eqn.primitive.name == name
+        for p in eqn.params.values():
+            for sub in p if isinstance(p, tuple | list) else (p,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    n += _count(inner, name)
+    return n
+
+
+def test_an_insert_is_one_write_and_a_sample_one_gather_per_group():
+    """The point of packing: on a GPU each scatter and gather is a kernel, and SAC's record has five fields."""
+    n = 4
+    record = {"obs": jnp.zeros((n, 3)), "action": jnp.zeros((n, 2)), "reward": jnp.zeros(n),
+              "next_obs": jnp.zeros((n, 3)), "k": jnp.zeros(n, jnp.int32)}
+    buf = rb.init(record, rows=8)
+    chunk = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), record)
+    assert _count(jax.make_jaxpr(rb.insert)(buf, chunk).jaxpr, "scatter") == 1
+    assert _count(jax.make_jaxpr(lambda b, k: rb.sample(b, k, 16))(buf, jax.random.PRNGKey(0)).jaxpr, "gather") == 1
+    ring = rb.init_env_ring(record, rows=8)
+    valid = jnp.ones((2, n))
+    assert _count(jax.make_jaxpr(rb.insert_masked)(ring, chunk, valid).jaxpr, "scatter") == 1
+    windows = rb.init(record, rows=8, end_only=("next_obs", "k"))
+    sampled = jax.make_jaxpr(lambda b, k: rb.sample_windows(b, k, 16, 3))(windows, jax.random.PRNGKey(0))
+    assert _count(sampled.jaxpr, "gather") == 2  # the window's rows, and its last row's END group

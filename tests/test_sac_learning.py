@@ -55,14 +55,14 @@ def test_replay_holds_what_the_loop_collected(experiment):
     lp = exp.config.loop
     collected = lp.rollout_length * lp.iterations_per_call
     assert int(state.replay.size) == collected
-    data = jax.device_get(state.replay.data)
+    data = jax.device_get(state.replay.fields)
     # Within an episode the next observation of row t is the observation of row t + 1, for every env; at the
     # time limit (every 50 steps, all envs at once) it is the true last observation, not the reset one.
     same = np.all(np.isclose(data["next_obs"][:collected - 1], data["obs"][1:collected]), axis=-1)
     boundary = (np.arange(1, collected) % exp.env.episode_length) == 0
     assert np.all(same[~boundary]) and not np.any(same[boundary])
     assert not np.any(data["termination"][:collected])
-    assert jnp.all(jnp.isfinite(state.replay.data["obs"]))
+    assert jnp.all(jnp.isfinite(state.replay.fields["obs"]))
     # The chunk's record holds the task's terms as per-transition means, and they make up the reward it stored.
     record = summarize(metrics)
     terms = record["task_reward_goal"] + record["task_reward_action"] - record["task_distance"]  # distance_reward 1

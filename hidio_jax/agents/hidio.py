@@ -312,7 +312,7 @@ class HIDIOAgent:
         holds steps), in a buffer sized for the shortest K of the shapes."""
         steps = {k: v for k, v in record.items() if k != "sched"}
         ring = rb.init_env_ring(record["sched"], -(-rows // self.min_option_length), -(-rows // self.option_length))
-        return HIDIOReplay(rb.init(steps, rows), ring)
+        return HIDIOReplay(rb.init(steps, rows, end_only=WINDOW_END_ONLY), ring)
 
     def insert(self, replay: HIDIOReplay, records) -> HIDIOReplay:
         steps = {k: v for k, v in records.items() if k != "sched"}
@@ -374,7 +374,7 @@ class HIDIOAgent:
         a batch of option transitions, and whether the scheduler has its warm-up of them."""
         k_w, k_s = jax.random.split(key)
         window = rb.sample_windows(replay.steps, k_w, self.batch_size, self.max_option_length,
-                                   state.hypers.option_length, last_only=WINDOW_END_ONLY)
+                                   state.hypers.option_length)
         return {"window": window, "options": rb.sample_env_ring(replay.options, k_s, self.batch_size),
                 "scheduler_ready": self.options_held(replay) >= self.scheduler_warmup}
 
