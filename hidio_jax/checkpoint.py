@@ -63,7 +63,7 @@ def as_fields(replay):
 
 
 def as_packed(replay):
-    return _buffers(lambda r: r.replace(data=r.layout.pack(r.data, lead=2)), replay)
+    return _buffers(lambda r: r.replace(data=r.layout.pack(r.data)), replay)
 
 
 def checkpoint_dir(run_dir: str) -> str:

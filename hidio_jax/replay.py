@@ -46,14 +46,15 @@ class Layout:
     slots: tuple[Slot, ...]
     groups: tuple[tuple[str, str, int], ...]  # (name, storage dtype, width)
 
-    def pack(self, tree, lead: int) -> dict:
-        """The fields of `tree` (leaves [*lead axes, *field shape]) side by side, {group: [*lead, width]}."""
+    def pack(self, tree) -> dict:
+        """The fields of `tree` (leaves [*leading axes, *field shape]: a chunk's [R, num_envs], a whole buffer's
+        [rows, num_envs], a group's [runs, rows, num_envs]) side by side, {group: [*leading axes, width]}."""
         leaves = self.treedef.flatten_up_to(tree)
         parts: dict[str, list] = {name: [] for name, _, _ in self.groups}
         storage = {name: dt for name, dt, _ in self.groups}
         for slot, x in zip(self.slots, leaves, strict=True):
             x = jnp.asarray(x).astype(slot.dtype)
-            x = x.reshape(*x.shape[:lead], slot.stop - slot.start)
+            x = x.reshape(*x.shape[:x.ndim - len(slot.shape)], slot.stop - slot.start)
             if x.dtype != storage[slot.group]:
                 x = jax.lax.bitcast_convert_type(x, storage[slot.group])
             parts[slot.group].append(x)
@@ -138,7 +139,7 @@ def insert(replay: Replay, chunk) -> Replay:
     if r > replay.rows:
         raise ValueError(f"chunk of {r} rows does not fit a replay of {replay.rows} rows")
     idx = (replay.pos + jnp.arange(r)) % replay.rows
-    packed = replay.layout.pack(chunk, lead=2)
+    packed = replay.layout.pack(chunk)
     data = {name: buf.at[idx].set(packed[name]) for name, buf in replay.data.items()}
     return replay.replace(data=data, pos=(replay.pos + r) % replay.rows, size=jnp.minimum(replay.size + r, replay.rows))
 
@@ -242,7 +243,7 @@ def insert_masked(ring: EnvRing, chunk, valid: jax.Array) -> EnvRing:
     kept = ok & (made > total[None] - ring.capacity)
     at = jnp.where(kept, (ring.pos[None] + made - 1) % ring.capacity, ring.rows)
     envs = jnp.broadcast_to(jnp.arange(ok.shape[1])[None], ok.shape)
-    packed = ring.layout.pack(chunk, lead=2)
+    packed = ring.layout.pack(chunk)
     data = {name: buf.at[at, envs].set(packed[name], mode="drop") for name, buf in ring.data.items()}
     return ring.replace(data=data, pos=(ring.pos + total) % ring.capacity,
                         size=jnp.minimum(ring.size + total, ring.capacity))

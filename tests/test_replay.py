@@ -90,6 +90,11 @@ def test_fields_are_packed_one_array_per_group_and_come_back_bit_for_bit():
         got = np.asarray(buf.fields[k][:r])
         assert got.dtype == v.dtype and got.shape == v.shape
         np.testing.assert_array_equal(got.view(np.uint8), v.view(np.uint8))
+    # Any leading axes: a group of runs' buffers [runs, rows, num_envs, ...] packs as each run's does.
+    runs = jax.tree_util.tree_map(lambda x: jnp.stack([x, x[::-1]]), buf.fields)
+    for name, x in buf.layout.pack(runs).items():
+        np.testing.assert_array_equal(np.asarray(x[0]).view(np.uint8), np.asarray(buf.data[name]).view(np.uint8))
+        np.testing.assert_array_equal(np.asarray(x[1]).view(np.uint8), np.asarray(buf.data[name][::-1]).view(np.uint8))
 
 
 def test_sampling_is_uniform_over_valid_steps_and_envs():
