@@ -50,9 +50,8 @@ def _abstract(tree) -> dict:
 
 
 def _buffers(fn, replay):
-    from hidio_jax.replay import EnvRing, Replay
+    from hidio_jax.replay import is_buffer
 
-    is_buffer = lambda x: isinstance(x, Replay | EnvRing)  # noqa: E731
     return jax.tree_util.tree_map(lambda r: fn(r) if is_buffer(r) else r, replay, is_leaf=is_buffer)
 
 
@@ -252,10 +251,10 @@ def restore(path: str, template, cfg: config_lib.ExperimentConfig, runs: list[di
     body = template.replace(replay=None)
     check_layout(meta, _flat(body))
     items = {"state": ocp.args.StandardRestore(_abstract(body))}
-    packed = "replay_leaves" in meta
-    saved_replay = template.replay if packed else jax.eval_shape(as_fields, template.replay)
+    legacy = meta["with_replay"] and "replay_leaves" not in meta  # one array per field: saved before 2026-12-23
     if meta["with_replay"]:
-        if packed:
+        saved_replay = jax.eval_shape(as_fields, template.replay) if legacy else template.replay
+        if not legacy:
             check_layout(meta, _flat(template.replay), "replay_leaves", "replay")
         items["replay"] = ocp.args.StandardRestore(_abstract(saved_replay))
     try:
@@ -267,7 +266,7 @@ def restore(path: str, template, cfg: config_lib.ExperimentConfig, runs: list[di
     replay = template.replay
     if meta["with_replay"]:
         replay = _unflat(saved_replay, out["replay"])
-        if not packed:  # an older save's fields, packed as this code holds them, where the template's buffers lie
+        if legacy:  # an older save's fields, packed as this code holds them, where the template's buffers lie
             replay = jax.tree_util.tree_map(lambda x, t: jax.device_put(x, t.sharding), as_packed(replay),
                                             template.replay)
     return _unflat(body, out["state"]).replace(replay=replay), meta

@@ -71,8 +71,8 @@ class Layout:
         return jax.tree_util.tree_unflatten(self.treedef, out)
 
 
-def layout_of(example, lead: int = 1, end_only: tuple[str, ...] = ()) -> Layout:
-    """The layout of records like `example` (leaves [*lead axes, ...]); the entries of a dict record named in
+def layout_of(example, end_only: tuple[str, ...] = ()) -> Layout:
+    """The layout of records like `example` (leaves [num_envs, ...]); the entries of a dict record named in
     `end_only` go to END groups, which `sample_windows` gathers at a window's last row alone."""
     if end_only:
         keys = sorted(example) if isinstance(example, dict) else []
@@ -86,9 +86,9 @@ def layout_of(example, lead: int = 1, end_only: tuple[str, ...] = ()) -> Layout:
         kind = "float32" if dt.itemsize == 4 else dt.name
         top = getattr(path[0], "key", None) if path else None
         name = f"{END if top in end_only else FULL}:{kind}"
-        size = int(np.prod(x.shape[lead:], dtype=int))
+        size = int(np.prod(x.shape[1:], dtype=int))
         start = width.get(name, 0)
-        slots.append(Slot(name, start, start + size, tuple(x.shape[lead:]), dt.name))
+        slots.append(Slot(name, start, start + size, tuple(x.shape[1:]), dt.name))
         width[name], storage[name] = start + size, kind
     return Layout(treedef, tuple(slots), tuple((n, storage[n], w) for n, w in width.items()))
 
@@ -128,7 +128,7 @@ def init(example, rows: int, end_only: tuple[str, ...] = ()) -> Replay:
     entries named in `end_only` are those `sample_windows` gives at a window's last row alone."""
     if rows < 1:
         raise ValueError(f"replay rows must be >= 1, got {rows}")
-    layout = layout_of(example, 1, end_only)
+    layout = layout_of(example, end_only)
     n = jax.tree_util.tree_leaves(example)[0].shape[0]
     return Replay(_empty(layout, rows, n), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), layout)
 
@@ -265,6 +265,11 @@ def sample_env_ring(ring: EnvRing, key: jax.Array, batch: int):
     return ring.layout.unpack({name: x[row, env] for name, x in ring.data.items()})
 
 
+def is_buffer(x) -> bool:
+    """Whether a node of a replay pytree is one of its buffers (the tree_map is_leaf of code that walks them)."""
+    return isinstance(x, Replay | EnvRing)
+
+
 def partition_specs(tree, num_envs: int):
     """The PartitionSpecs of a replay pytree (Replay / EnvRing members) with its env axis sharded
     (hidio_jax/parallel.py): data [rows, envs, ...] on axis 1, an EnvRing's per-env heads on axis 0, the rest
@@ -280,4 +285,4 @@ def partition_specs(tree, num_envs: int):
             return r.replace(data=sharded_along(r.data, 1, num_envs), pos=P(AXIS), size=P(AXIS), capacity=P())
         raise TypeError(f"not a replay member: {type(r).__name__}")
 
-    return jax.tree_util.tree_map(one, tree, is_leaf=lambda x: isinstance(x, Replay | EnvRing))
+    return jax.tree_util.tree_map(one, tree, is_leaf=is_buffer)

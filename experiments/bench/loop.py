@@ -118,9 +118,9 @@ def compile_chunk(trainer, state):
 def replay_fill(replay) -> float:
     """How full the least full of the agent's buffers is, 0..1: a Replay's rows, an EnvRing's capacity per env
     (HIDIO's option ring)."""
-    nodes = jax.tree_util.tree_leaves(replay, is_leaf=lambda x: isinstance(x, (rb.Replay, rb.EnvRing)))
+    nodes = jax.tree_util.tree_leaves(replay, is_leaf=rb.is_buffer)
     fills = [int(n.size) / n.rows if isinstance(n, rb.Replay) else int(n.size.min()) / int(n.capacity)
-             for n in nodes if isinstance(n, (rb.Replay, rb.EnvRing))]
+             for n in nodes if rb.is_buffer(n)]
     return min(fills)
 
 
