@@ -106,6 +106,20 @@ def test_set_rows_stay_apart_from_the_default_and_from_env_set_rows():
     assert by[(None, "sac.flat_optimizer=true")]["sac_over_brax"] == pytest.approx(470.0 / 410.0)
 
 
+def test_a_headline_row_names_the_code_of_each_row_it_combines():
+    """Several commands build one merged file and its stamp names the last one's commit: each row keeps its own,
+    and a headline row lists every commit its figures came from, so a ratio across two codes cannot pass as one."""
+    base = "reacher/1024envs/batch1024"
+    rows = {f"{base}/raw/ratio0": {"env_steps_per_s": 200.0, "commit": "aaa"},
+            f"{base}/hidio/ratio1": {"env_steps_per_s": 110.0, "commit": "bbb"},
+            f"{base}/brax_sac/ratio1": {"env_steps_per_s": 100.0, "commit": "aaa"},
+            "pusher/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 50.0}}
+    h = loop.headline({"card": "X", "date": "d", "jax": "j", "commit": "bbb", "rows": rows})["rows"]
+    by = {r["task"]: r for r in h}
+    assert by["reacher"]["commits"] == ["aaa", "bbb"] and by["reacher"]["hidio_over_brax"] == pytest.approx(1.1)
+    assert by["pusher"]["commits"] == []
+
+
 def test_rows_at_another_replay_size_stay_apart_and_name_it():
     """brax's insert rolls its whole buffer once full, so a loop's figure depends on the replay's size: rows
     measured with --replay N keep their own key and headline row, and rows of the default size say theirs."""

@@ -49,7 +49,7 @@ import time
 import jax
 
 import envs_mjx
-from experiments.bench.common import RESULTS, device_name, on_gpu, stamp, write_json
+from experiments.bench.common import RESULTS, commit, device_name, on_gpu, stamp, write_json
 from experiments.bench.envs import measure as raw_env
 from experiments.bench.learner import time_scanned
 from experiments.bench.sac_vs_brax import brax_sac
@@ -290,6 +290,10 @@ def headline(loop: dict) -> dict:
                 for k in ("compile_s", "replay_share", "mesh1_over_plain"):
                     if k in row:
                         h[f"{algo}_{k}"] = row[k]
+            # A ratio between rows of different code says so (rows from before per-row commits name none).
+            used = [rows.get((kind, r), {}) for kind, r in
+                    [("raw", "ratio0"), *((algo, ratio) for algo in ("hidio", "sac", "brax_sac"))]]
+            h["commits"] = sorted({r["commit"] for r in used if r.get("commit")})
             out.append(h)
     return {"card": loop["card"], "date": loop.get("date"), "jax": loop.get("jax"), "rows": out}
 
@@ -340,7 +344,9 @@ def bench_envs(task, num_envs, args, overrides, card, tag, command) -> list[tupl
     table = []
 
     def record(kind: str, ratio, value: dict):
-        value = {**value, "command": command, "overrides": {k: str(v) for k, v in overrides.items()},
+        # The row's own code: a merged file holds several commands' rows, and the file's stamp names the last.
+        value = {**value, "command": command, "commit": commit(),
+                 "overrides": {k: str(v) for k, v in overrides.items()},
                  "env_overrides": {k: str(v) for k, v in args.env_overrides.items()}}
         out = merged(f"loop_{tag}.json", card)
         out["rows"][f"{base}/{kind}/ratio{ratio:g}"] = value
