@@ -17,6 +17,7 @@ from typing import Any
 import jax
 
 from hidio_jax import config as config_lib
+from hidio_jax.replay import is_buffer
 from hidio_jax.run_log import versions
 
 
@@ -50,8 +51,6 @@ def _abstract(tree) -> dict:
 
 
 def _buffers(fn, replay):
-    from hidio_jax.replay import is_buffer
-
     return jax.tree_util.tree_map(lambda r: fn(r) if is_buffer(r) else r, replay, is_leaf=is_buffer)
 
 

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from experiments.bench.common import count_primitives
 from hidio_jax import replay as rb
 
 N_ENVS = 2
@@ -146,19 +147,6 @@ def test_env_ring_insert_matches_appending_each_record_in_turn():
         np.testing.assert_array_equal(ring.fields["v"], ref)
 
 
-def _count(jaxpr, name: str) -> int:
-    """Equations of primitive `name` in a jaxpr, its sub-jaxprs (pjit, scan, cond bodies) included."""
-    n = 0
-    for eqn in jaxpr.eqns:
-        n += eqn.primitive.name == name
-        for p in eqn.params.values():
-            for sub in p if isinstance(p, tuple | list) else (p,):
-                inner = getattr(sub, "jaxpr", sub)
-                if hasattr(inner, "eqns"):
-                    n += _count(inner, name)
-    return n
-
-
 def test_an_insert_is_one_write_and_a_sample_one_gather_per_group():
     """The point of packing: on a GPU each scatter and gather is a kernel, and SAC's record has five fields."""
     n = 4
@@ -166,11 +154,11 @@ def test_an_insert_is_one_write_and_a_sample_one_gather_per_group():
               "next_obs": jnp.zeros((n, 3)), "k": jnp.zeros(n, jnp.int32)}
     buf = rb.init(record, rows=8)
     chunk = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), record)
-    assert _count(jax.make_jaxpr(rb.insert)(buf, chunk).jaxpr, "scatter") == 1
-    assert _count(jax.make_jaxpr(lambda b, k: rb.sample(b, k, 16))(buf, jax.random.PRNGKey(0)).jaxpr, "gather") == 1
+    assert count_primitives(jax.make_jaxpr(rb.insert)(buf, chunk), "scatter") == 1
+    assert count_primitives(jax.make_jaxpr(lambda b, k: rb.sample(b, k, 16))(buf, jax.random.PRNGKey(0)), "gather") == 1
     ring = rb.init_env_ring(record, rows=8)
     valid = jnp.ones((2, n))
-    assert _count(jax.make_jaxpr(rb.insert_masked)(ring, chunk, valid).jaxpr, "scatter") == 1
+    assert count_primitives(jax.make_jaxpr(rb.insert_masked)(ring, chunk, valid), "scatter") == 1
     windows = rb.init(record, rows=8, end_only=("next_obs", "k"))
     sampled = jax.make_jaxpr(lambda b, k: rb.sample_windows(b, k, 16, 3))(windows, jax.random.PRNGKey(0))
-    assert _count(sampled.jaxpr, "gather") == 2  # the window's rows, and its last row's END group
+    assert count_primitives(sampled, "gather") == 2  # the window's rows, and its last row's END group

@@ -291,8 +291,7 @@ def headline(loop: dict) -> dict:
                     if k in row:
                         h[f"{algo}_{k}"] = row[k]
             # A ratio between rows of different code says so (rows from before per-row commits name none).
-            used = [rows.get((kind, r), {}) for kind, r in
-                    [("raw", "ratio0"), *((algo, ratio) for algo in ("hidio", "sac", "brax_sac"))]]
+            used = [rows.get(("raw", "ratio0"), {})] + [rows.get((a, ratio), {}) for a in ("hidio", "sac", "brax_sac")]
             h["commits"] = sorted({r["commit"] for r in used if r.get("commit")})
             out.append(h)
     return {"card": loop["card"], "date": loop.get("date"), "jax": loop.get("jax"), "rows": out}
