@@ -32,7 +32,10 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     # One chunk (400 steps), then it stops: 1 s is less than the first chunk's compile, and more than the driver
     # takes before it starts the group (1 ms could run out there on 2 busy cores, and nothing would train).
     assert driver.main("reacher", [*args, "--time-limit", "1"]) == 0
-    assert "unfinished (run again to resume): sac_s0, sac_s1" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "unfinished (run again to resume): sac_s0, sac_s1" in printed
+    # Its last line, after every checkpoint closed: what scripts/gpu_session.sh tells an exit-time abort by.
+    assert printed.rstrip().splitlines()[-1] == driver.DONE_LINE
     assert [json.loads(line) for line in open(os.path.join(runs[0], "metrics_superseded.jsonl"))] == [stale]
     assert driver.read_metrics(runs[0])[0]["total_wall_s"] < 5000.0  # counted from 0, not from the stale record
     assert [driver.progress(r)[0] for r in runs] == [400, 400]
@@ -71,7 +74,8 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     # Its checkpoint holds both runs: other runs are refused; one run's policy is taken out by its index and
     # evaluates as that run did at the end (the same eval key: the training's final evaluation).
     assert driver.main("reacher", [*args[:3], "1", "--steps", "1600", *args[6:]]) == 2
-    assert "holds 2 batched run(s), not the 1 asked for" in capsys.readouterr().err
+    refused = capsys.readouterr()
+    assert "holds 2 batched run(s), not the 1 asked for" in refused.err and driver.DONE_LINE not in refused.out
     group = os.path.join(out, "sac")
     for bad in (None, 2):
         with pytest.raises(CheckpointError, match=r"holds 2 runs batched into one state; name one with a run index "

@@ -313,6 +313,9 @@ def markdown(table: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+DONE_LINE = "reproduce: all written"
+
+
 def main(task: str, argv=None) -> int:
     p = argparse.ArgumentParser(prog=f"python -m experiments.reproduce.{task}", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -367,4 +370,7 @@ def main(task: str, argv=None) -> int:
               f"seeds at {r['env_steps']} env steps, {r['wall_clock_s']:.0f}s per run")
     if unfinished:
         print(f"unfinished (run again to resume): {', '.join(unfinished)}")
+    # scripts/gpu_session.sh reads this line: a watchdog abort after it came while jax tore down at exit, with
+    # every checkpoint closed and the table written, not in a stalled chunk.
+    print(DONE_LINE, flush=True)
     return 0
