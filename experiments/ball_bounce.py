@@ -28,9 +28,8 @@ WALL = "wall_right"  # the plane y = -5.7, normal +y
 def ball_pairs(model: mujoco.MjModel) -> list[int]:
     """The contact pairs of the ball with anything but the floor."""
     ball, floor = model.geom("ball").id, model.geom("floor").id
-    return [i for i in range(model.npair)
-            if ball in (model.pair_geom1[i], model.pair_geom2[i]) and floor not in (model.pair_geom1[i],
-                                                                                     model.pair_geom2[i])]
+    pairs = [(model.pair_geom1[i], model.pair_geom2[i]) for i in range(model.npair)]
+    return [i for i, pair in enumerate(pairs) if ball in pair and floor not in pair]
 
 
 def rebound(env, dampratio: float, speed: float, seconds: float = 2.0) -> float:
@@ -79,7 +78,7 @@ def main(argv=None) -> int:
         table = [[rebound(env, r, s) for s in speeds] for r in ratios]
     except ValueError as e:
         p.error(str(e))
-    print(f"KickBall, physics step {env.build_model(env.config).opt.timestep} s: the ball's rebound off the wall "
+    print(f"KickBall, physics step {env.config.timestep} s: the ball's rebound off the wall "
           f"(restitution; the reference's 0.6)")
     print("| dampratio | " + " | ".join(f"{s:g} m/s" for s in speeds) + " |")
     print("|---|" + "---|" * len(speeds))

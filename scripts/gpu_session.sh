@@ -39,11 +39,12 @@ kill "$smi" 2>/dev/null
 # a slow run (2026-12-22: with command buffers off, 3x slower, it looked like a stall), minutes before a stuck one.
 # An abort after the driver's last line (experiments/reproduce/driver.py DONE_LINE) came while jax tore its backends
 # down at exit (2026-12-24: 20 s were not enough after a KickBall HIDIO group's stop): nothing was lost.
-if grep -q "^Fatal Python error: Aborted" "$OUT/$NAME/reproduce.log" \
-  && grep -q "^reproduce: all written" "$OUT/$NAME/reproduce.log"; then
+if ! grep -q "^Fatal Python error: Aborted" "$OUT/$NAME/reproduce.log"; then
+  :
+elif grep -q "^reproduce: all written" "$OUT/$NAME/reproduce.log"; then
   echo "after the abort: it came at exit, after the reproduction had closed its checkpoints and written its" \
     "table; nothing was lost (a larger MARGIN_S leaves the exit more time)" | tee -a "$OUT/$NAME/reproduce.log"
-elif grep -q "^Fatal Python error: Aborted" "$OUT/$NAME/reproduce.log"; then
+else
   $PY - "runs/$NAME" <<'PYEOF' 2>&1 | tee -a "$OUT/$NAME/reproduce.log"
 import glob, json, os, sys, time
 for path in sorted(glob.glob(os.path.join(sys.argv[1], "*", "runs", "*", "metrics.jsonl"))):
