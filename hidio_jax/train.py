@@ -23,7 +23,7 @@ import time
 import jax
 
 import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend)
-from hidio_jax import compile_cache, parallel
+from hidio_jax import clock, compile_cache, parallel
 from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
@@ -81,12 +81,15 @@ def describe(cfg: config_lib.ExperimentConfig) -> str:
 
 
 def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, tensorboard: bool = True,
-        resume: bool = False, time_limit_s: float | None = None) -> dict:
+        resume: bool = False, time_limit_s: float | None = None, started: float | None = None) -> dict:
     """Train to cfg.loop.total_steps; returns the last evaluation. Python API of `make train`.
 
     With resume, the state comes from the run dir's latest checkpoint and the run goes on from there: the same
     iterations, keys and data as a run never stopped. With time_limit_s, the run stops after the first chunk that
-    ends past it, with a checkpoint there, so that a job cut at a fixed wall-clock (a GPU command) loses nothing."""
+    ends past it, with a checkpoint there, so that a job cut at a fixed wall-clock (a GPU command) loses nothing.
+    The limit counts from `started` (a time.perf_counter() value; the command line passes its process's start,
+    hidio_jax/clock.py), by default from this call."""
+    limit_from = time.perf_counter() if started is None else started
     from hidio_jax import checkpoint as ckpt
 
     parallel.meet_processes()  # before the first collective (orbax's, the chunk's): with jax.distributed only
@@ -141,7 +144,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
                           env_steps_per_s=(new_steps - steps) / dt, wall_s=time.perf_counter() - t_start,
                           total_wall_s=wall_before + time.perf_counter() - t_start)
             done = new_steps >= cfg.loop.total_steps
-            out_of_time = time_limit_s is not None and time.perf_counter() - t_start >= time_limit_s
+            out_of_time = time_limit_s is not None and time.perf_counter() - limit_from >= time_limit_s
             if next_eval is not None and (new_steps >= next_eval or done):
                 last_eval = evaluation(exp, state.agent, eval_key(cfg.loop.seed, new_steps))
                 record.update({f"eval_{k}": v for k, v in last_eval.items()})
@@ -164,7 +167,8 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
             steps = new_steps
             if not done and not out_of_time:
                 compile_ahead(exp.trainer, state, cfg.loop.total_steps - steps, cfg.loop.env_steps_per_iteration,
-                              short, None if time_limit_s is None else time_limit_s - (time.perf_counter() - t_start),
+                              short,
+                              None if time_limit_s is None else time_limit_s - (time.perf_counter() - limit_from),
                               record["env_steps_per_s"])
             if out_of_time and not done:
                 print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps; "
@@ -257,12 +261,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-set", action="append", metavar="KEY=VALUE",
                    help="a task config field, e.g. episode_length=50")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="stop after the chunk that ends past this wall-clock, with a checkpoint (resume later)")
+                   help="stop after the chunk that ends past this wall-clock, counted from the command's start, "
+                        "with a checkpoint (resume later)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
 
-def main(argv=None) -> int:
+def main(argv=None, started: float | None = None) -> int:
+    """The command line. `started`: where --time-limit counts from (as in run); `python -m hidio_jax.train`
+    passes the process's start, so that the imports and jax's start-up count too."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.distributed:  # before any other jax call: it fixes the device list
@@ -289,7 +296,8 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:
-        run(cfg, run_dir, progress=not args.no_progress, resume=bool(args.resume), time_limit_s=args.time_limit)
+        run(cfg, run_dir, progress=not args.no_progress, resume=bool(args.resume), time_limit_s=args.time_limit,
+            started=started)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -297,4 +305,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(started=clock.process_start()))

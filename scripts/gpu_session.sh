@@ -14,7 +14,8 @@ set -o pipefail
 : "${OUT:?set OUT}" "${MARGIN_S:=120}" "${BUDGET_S:=570}" "${TASK:=pusher}" "${PY:=python3}" "${NAME:=reproduce_$TASK}"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 # Kept back for what follows the time limit: the stop's checkpoint (it holds the group's replay, about 10 GB for
-# 9 Pusher HIDIO runs), the summary, the tarball and the copy back. MARGIN_S (default 120).
+# 9 Pusher HIDIO runs), the summary, the tarball and the copy back. MARGIN_S (default 120). The reproduction's
+# --time-limit counts from its own process's start, so its imports come out of `left`, not out of the margin.
 if [ "$MARGIN_S" -lt 30 ]; then
   echo "MARGIN_S=${MARGIN_S} is too small: the stop's checkpoint and the watchdog (20 s) need >= 30 s" >&2; exit 2
 fi

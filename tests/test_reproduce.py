@@ -3,6 +3,9 @@ that reached the budget; bad input is refused before anything trains."""
 
 import json
 import os
+import subprocess
+import sys
+import time
 
 import chex
 import pytest
@@ -117,6 +120,30 @@ def test_a_group_logged_past_its_last_checkpoint_trains_again(tmp_path, monkeypa
     assert train([]) == []  # no checkpoints (a results folder): the records decide
     assert train(["400", "800", "1200.orbax-checkpoint-tmp-7"]) == [["sac_s0", "sac_s1"]]  # a save cut short
     assert train(["1200"]) == []
+
+
+def test_the_time_limit_counts_from_the_commands_start(tmp_path, monkeypatch):
+    """`python -m experiments.reproduce` passes its process's start: what the imports and jax's start-up took is
+    spent from the limit (on a GPU machine 12-17 s, which a command's margin for the stop's checkpoint lost)."""
+    import experiments.sweep
+
+    limits = []
+    monkeypatch.setattr(experiments.sweep, "train_batched",
+                        lambda cfgs, names, out_dir, **kw: limits.append(kw["time_limit_s"]) or {"finished": False})
+    out = str(tmp_path / "repro")
+    now = time.perf_counter()
+    assert driver.train_all("reacher", ["sac"], [0], out, 1200, {}, 100.0, started=now - 30.0) == ["sac_s0"]
+    assert len(limits) == 1 and 69.0 < limits[0] <= 70.0
+    # Spent before the driver started: nothing trains, the runs are reported unfinished.
+    assert driver.train_all("reacher", ["sac"], [0], out, 1200, {}, 100.0, started=now - 200.0) == ["sac_s0"]
+    assert len(limits) == 1
+
+
+def test_the_process_clock_counts_from_the_process_start():
+    code = "import time; time.sleep(1.0); from hidio_jax import clock; print(clock.process_age_s())"
+    age = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                               cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__)))).stdout)
+    assert 1.0 <= age < 30.0  # the sleep and the interpreter's start, not 0 (unread) nor the machine's uptime
 
 
 def test_bad_input_is_refused_before_training(tmp_path, capsys):

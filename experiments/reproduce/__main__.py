@@ -5,6 +5,7 @@ import sys
 
 import envs_mjx
 from experiments.reproduce.driver import main
+from hidio_jax import clock
 
 if __name__ == "__main__":
     argv = sys.argv[1:]
@@ -15,4 +16,5 @@ if __name__ == "__main__":
         task = envs_mjx.canonical_name(argv[i + 1])
     except ValueError as e:
         sys.exit(f"error: {e}")
-    sys.exit(main(task, argv[:i] + argv[i + 2:]))
+    # --time-limit counts from the process's start: the imports and jax's start-up are part of the command.
+    sys.exit(main(task, argv[:i] + argv[i + 2:], started=clock.process_start()))

@@ -98,13 +98,15 @@ def run_dir(out: str, method: str, seed: int) -> str:
 
 
 def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: int, overrides: dict,
-              time_limit_s: float | None, devices: int = 1, env_overrides: dict | None = None) -> list[str]:
+              time_limit_s: float | None, devices: int = 1, env_overrides: dict | None = None,
+              started: float | None = None) -> list[str]:
     """Trains the unfinished groups (one program per algorithm: its methods x seeds vmapped, experiments/sweep.py's
     train_batched; spread over `devices` where their number divides the group) until the time limit; returns the
-    names of the runs still unfinished."""
+    names of the runs still unfinished. The limit counts from `started` (a time.perf_counter() value), by default
+    from this call."""
     from experiments.sweep import train_batched
 
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() if started is None else started
     unfinished = []
     for algo in dict.fromkeys(METHODS[m][0] for m in methods):
         members = [(m, s) for m in methods if METHODS[m][0] == algo for s in seeds]
@@ -316,7 +318,7 @@ def markdown(table: dict) -> str:
 DONE_LINE = "reproduce: all written"
 
 
-def main(task: str, argv=None) -> int:
+def main(task: str, argv=None, started: float | None = None) -> int:
     p = argparse.ArgumentParser(prog=f"python -m experiments.reproduce.{task}", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {list(METHODS)}")
@@ -324,7 +326,8 @@ def main(task: str, argv=None) -> int:
     p.add_argument("--steps", type=float, default=BUDGET[task], help="env steps per run (default: the paper's)")
     p.add_argument("--out", default=os.path.join("runs", f"reproduce_{task}"))
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="stop (checkpointed) once this wall-clock is spent; a later call resumes")
+                   help="stop (checkpointed) once this wall-clock, counted from the command's start, is spent; "
+                        "a later call resumes")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides for all runs")
     p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
                    help="a variant of the task for all runs (typed fields of its config, e.g. shaping=1.0)")
@@ -359,7 +362,8 @@ def main(task: str, argv=None) -> int:
 
     try:
         unfinished = [] if args.summarize_only else train_all(task, methods, seeds, args.out, steps, overrides,
-                                                              args.time_limit, args.devices, env_overrides)
+                                                              args.time_limit, args.devices, env_overrides,
+                                                              started)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -4,6 +4,7 @@
 import sys
 
 from experiments.reproduce.driver import main
+from hidio_jax import clock
 
 if __name__ == "__main__":
-    sys.exit(main("kick_ball"))
+    sys.exit(main("kick_ball", started=clock.process_start()))

@@ -4,6 +4,7 @@
 import sys
 
 from experiments.reproduce.driver import main
+from hidio_jax import clock
 
 if __name__ == "__main__":
-    sys.exit(main("pusher"))
+    sys.exit(main("pusher", started=clock.process_start()))

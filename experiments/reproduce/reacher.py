@@ -4,6 +4,7 @@
 import sys
 
 from experiments.reproduce.driver import main
+from hidio_jax import clock
 
 if __name__ == "__main__":
-    sys.exit(main("reacher"))
+    sys.exit(main("reacher", started=clock.process_start()))
