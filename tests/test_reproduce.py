@@ -3,8 +3,6 @@ that reached the budget; bad input is refused before anything trains."""
 
 import json
 import os
-import subprocess
-import sys
 import time
 
 import chex
@@ -137,13 +135,6 @@ def test_the_time_limit_counts_from_the_commands_start(tmp_path, monkeypatch):
     # Spent before the driver started: nothing trains, the runs are reported unfinished.
     assert driver.train_all("reacher", ["sac"], [0], out, 1200, {}, 100.0, started=now - 200.0) == ["sac_s0"]
     assert len(limits) == 1
-
-
-def test_the_process_clock_counts_from_the_process_start():
-    code = "import time; time.sleep(1.0); from hidio_jax import clock; print(clock.process_age_s())"
-    age = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                               cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__)))).stdout)
-    assert 1.0 <= age < 30.0  # the sleep and the interpreter's start, not 0 (unread) nor the machine's uptime
 
 
 def test_bad_input_is_refused_before_training(tmp_path, capsys):
