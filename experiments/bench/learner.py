@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import statistics
 import sys
 import time
 
@@ -92,15 +93,20 @@ def synthetic_replay(exp, key: jax.Array, rows: int):
     return state.replace(replay=jax.jit(exp.agent.insert)(state.replay, records))
 
 
-def time_scanned(fn, args, count: int) -> tuple[float, float, object]:
-    """(seconds per call of a jitted fn, its compile seconds, the compiled program), timed on the second call."""
+def time_scanned(fn, args, count: int, repeats: int = 1) -> tuple[float, float, object]:
+    """(seconds per count of a jitted fn, its compile seconds, the compiled program): the median of `repeats` timed
+    calls after a warm one. A call of a millisecond or two (the loop's split) varies by half from one call to the
+    next (2026-12-24, H100: one call put HIDIO's insert at 8.8% of a step, later ones at 4.7-5.7%)."""
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - t0
     jax.block_until_ready(compiled(*args))
-    t0 = time.perf_counter()
-    jax.block_until_ready(compiled(*args))
-    return (time.perf_counter() - t0) / count, compile_s, compiled
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls) / count, compile_s, compiled
 
 
 def learner_setup(task: str, algo: str, batch: int, num_envs: int, overrides: dict, rows: int = 64):

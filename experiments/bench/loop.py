@@ -14,7 +14,7 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
   gathers then span the whole ring): after the first chunk, collect-only chunks (the step without updates, on
   the loop's own state) fill every buffer of the agent. `replay_fill` in each row is how full the least full one
   was when timing began (1.0; `--no-fill` skips this, for a quick look, and the row says how full it was).
-- the split, from variants that leave parts out, each timed alone on the same state:
+- the split, from variants that leave parts out, each timed alone on the same state (the median of 7 calls):
   collect = the step with no updates (acting, physics, autoreset, the replay insert);
   insert = the ring write alone; sample = the replay gathers of u updates alone; learner = u updates alone
   (gathers included). physics = collect - insert, updates = learner - sample, overhead = full - collect - learner.
@@ -180,10 +180,10 @@ def split(exp, state, updates: int, rollout: int) -> dict:
                             jax.random.split(key, reps))
 
     key = jax.random.PRNGKey(7)
-    out = {"insert_s": time_scanned(inserts, (state.replay, chunk), reps)[0]}
+    out = {"insert_s": time_scanned(inserts, (state.replay, chunk), reps, repeats=7)[0]}
     if updates:
-        out["sample_s"] = time_scanned(samples, (state.replay, key), reps)[0]
-        out["learner_s"] = time_scanned(learner, (state.agent, state.replay, key), reps)[0]
+        out["sample_s"] = time_scanned(samples, (state.replay, key), reps, repeats=7)[0]
+        out["learner_s"] = time_scanned(learner, (state.agent, state.replay, key), reps, repeats=7)[0]
     return out
 
 
