@@ -229,3 +229,14 @@ def test_replay_fill_is_that_of_the_least_full_buffer():
     ring = rb.insert_masked(ring, {"u": jnp.ones((1, 2, 1))}, jnp.array([[1, 1]]))
     assert loop.replay_fill((steps, ring)) == 1.0
     assert loop.replay_fill((rb.init({"x": jnp.zeros((2, 3))}, rows=4), ring)) == 0.0
+
+
+def test_the_split_takes_the_scans_floor_off_each_replay_part_it_timed_alone():
+    parts = {"insert_s": 0.10, "sample_s": 0.08, "learner_s": 0.9, "floor_s": 0.02}
+    r = loop.split_row(step_s=2.0, collect_s=1.2, parts=parts)
+    assert r["split_s"] == pytest.approx({"physics": 1.1, "insert": 0.10, "sample": 0.08, "updates": 0.82,
+                                          "overhead": -0.1})
+    assert r["replay_share"] == pytest.approx(0.09) and r["replay_share_net"] == pytest.approx(0.07)
+    collect_only = loop.split_row(step_s=1.0, collect_s=1.0, parts={"insert_s": 0.05, "floor_s": 0.02})
+    assert collect_only["replay_share_net"] == pytest.approx(0.03)  # no gathers timed: one floor, not two
+    assert loop.split_row(1.0, 1.0, {"insert_s": 0.01, "floor_s": 0.02})["replay_share_net"] == 0.0

@@ -18,6 +18,8 @@ u = r * num_envs / batch SGD steps (r * num_envs / batch as a fraction u / R: R 
   collect = the step with no updates (acting, physics, autoreset, the replay insert);
   insert = the ring write alone; sample = the replay gathers of u updates alone; learner = u updates alone
   (gathers included). physics = collect - insert, updates = learner - sample, overhead = full - collect - learner.
+  Each part alone pays its own scan's iterations, which the step pays once: `replay_share` is insert + sample as
+  timed, `replay_share_net` the same less an empty scan's iteration (`scan_floor_s`) for each.
 - `--mesh`: the same step through the multi-device code path on a 1-device mesh (issue #9: no slowdown).
 - raw: random actions through the batch env, jit(scan(step)) (experiments/bench/envs.py), the ceiling: the faster
   of its two autoresets (the conditional, a reset drawn every step), both recorded.
@@ -179,12 +181,32 @@ def split(exp, state, updates: int, rollout: int) -> dict:
         return jax.lax.scan(lambda s, k: run_updates(agent, s, replay, k, updates, presample), agent_state,
                             jax.random.split(key, reps))
 
+    def empty(total, key):  # the scan alone: an iteration that draws one number
+        return jax.lax.scan(lambda c, k: (c + jax.random.uniform(k), None), total, jax.random.split(key, reps))[0]
+
     key = jax.random.PRNGKey(7)
-    out = {"insert_s": time_scanned(inserts, (state.replay, chunk), reps, repeats=7)[0]}
+    out = {"insert_s": time_scanned(inserts, (state.replay, chunk), reps, repeats=7)[0],
+           "floor_s": time_scanned(empty, (jax.numpy.float32(0.0), key), reps, repeats=7)[0]}
     if updates:
         out["sample_s"] = time_scanned(samples, (state.replay, key), reps, repeats=7)[0]
         out["learner_s"] = time_scanned(learner, (state.agent, state.replay, key), reps, repeats=7)[0]
     return out
+
+
+def split_row(step_s: float, collect_s: float, parts: dict) -> dict:
+    """A step's split from its parts' seconds (split()). Each part timed alone is a scan of its own, and pays for
+    its iterations (on a GPU, XLA's while loop copies its predicate to the host every iteration), where the step
+    pays once for all its parts: `replay_share_net` takes that scan's floor (the seconds of an iteration that
+    draws one number, so a small kernel more than the loop alone) off the insert and the gathers; `replay_share`
+    is as timed. The truth lies between the two."""
+    insert, sample, learner = parts["insert_s"], parts.get("sample_s", 0.0), parts.get("learner_s", 0.0)
+    floor = parts.get("floor_s", 0.0)
+    gathers = 2 if "sample_s" in parts else 1
+    return {"split_s": {"physics": collect_s - insert, "insert": insert, "sample": sample,
+                        "updates": learner - sample, "overhead": step_s - collect_s - learner},
+            "scan_floor_s": floor,
+            "replay_share": (insert + sample) / step_s,
+            "replay_share_net": max(insert + sample - gathers * floor, 0.0) / step_s}
 
 
 def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
@@ -206,13 +228,7 @@ def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
         if not args.no_split:
             if "step_s" not in c:
                 c["step_s"] = warm_and_time(c["exp"].trainer, args.seconds / 2)[0]["step_s"]
-            parts = split(exp, state, updates, rollout)
-            learner = parts.get("learner_s", 0.0)
-            step_s = row["step_s"]
-            row["split_s"] = {"physics": c["step_s"] - parts["insert_s"], "insert": parts["insert_s"],
-                              "sample": parts.get("sample_s", 0.0), "updates": learner - parts.get("sample_s", 0.0),
-                              "overhead": step_s - c["step_s"] - learner}
-            row["replay_share"] = (parts["insert_s"] + parts.get("sample_s", 0.0)) / step_s
+            row.update(split_row(row["step_s"], c["step_s"], split(exp, state, updates, rollout)))
         if args.mesh is not None and abs(args.mesh - cfg.replay_ratio) < 1e-9:
             row["mesh1_env_steps_per_s"] = warm_and_time(
                 with_mesh(exp), args.seconds, None if args.no_fill else with_mesh(c["exp"]))[0]["env_steps_per_s"]
@@ -225,7 +241,9 @@ def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
 
 def _row_line(r) -> str:
     parts = "  ".join(f"{k} {100 * v / r['step_s']:4.1f}%" for k, v in r.get("split_s", {}).items())
-    extra = f"  1-device mesh {r['mesh1_over_plain']:.3f}x" if "mesh1_over_plain" in r else ""
+    extra = (f"  replay {100 * r['replay_share']:.1f}% ({100 * r['replay_share_net']:.1f}% less the scans' floor)"
+             if "replay_share_net" in r else "")
+    extra += f"  1-device mesh {r['mesh1_over_plain']:.3f}x" if "mesh1_over_plain" in r else ""
     return (f"{r['algo']:6s} ratio {r['replay_ratio']:5.1f}: {r['env_steps_per_s']:10,.0f} env steps/s  "
             f"compile {r.get('compile_s', float('nan')):5.1f} s  {parts}{extra}")
 
@@ -287,7 +305,7 @@ def headline(loop: dict) -> dict:
                     h[f"{algo}_over_raw"] = mine / raw
             for algo in ("hidio", "sac"):
                 row = rows.get((algo, ratio), {})
-                for k in ("compile_s", "replay_share", "mesh1_over_plain"):
+                for k in ("compile_s", "replay_share", "replay_share_net", "mesh1_over_plain"):
                     if k in row:
                         h[f"{algo}_{k}"] = row[k]
             # A ratio between rows of different code says so (rows from before per-row commits name none).
