@@ -201,12 +201,12 @@ def split_row(step_s: float, collect_s: float, parts: dict) -> dict:
     is as timed. The truth lies between the two."""
     insert, sample, learner = parts["insert_s"], parts.get("sample_s", 0.0), parts.get("learner_s", 0.0)
     floor = parts.get("floor_s", 0.0)
-    gathers = 2 if "sample_s" in parts else 1
+    replay_parts = 2 if "sample_s" in parts else 1  # each timed in a scan of its own: the insert, the gathers
     return {"split_s": {"physics": collect_s - insert, "insert": insert, "sample": sample,
                         "updates": learner - sample, "overhead": step_s - collect_s - learner},
             "scan_floor_s": floor,
             "replay_share": (insert + sample) / step_s,
-            "replay_share_net": max(insert + sample - gathers * floor, 0.0) / step_s}
+            "replay_share_net": max(insert + sample - replay_parts * floor, 0.0) / step_s}
 
 
 def bench_algo(task, algo, num_envs, args, overrides) -> list[dict]:
