@@ -64,5 +64,9 @@ for path in sorted(glob.glob(os.path.join(sys.argv[1], "*", "runs", "*", "metric
           f"{last['env_steps_per_s']:,.0f} env steps/s")
 PYEOF
 fi
+# The group's every run reached its budget and its table is written: scripts/gpu_queue.sh skips it from now on.
+if grep -q "^reproduce: all written" "$OUT/$NAME/reproduce.log" && ! grep -q "^unfinished" "$OUT/$NAME/reproduce.log"; then
+  touch "runs/$NAME/DONE"
+fi
 tar czf "$OUT/$NAME/$NAME.tgz" --exclude=checkpoints -C runs "$NAME"
 ls -la "$OUT/$NAME"
