@@ -1,6 +1,7 @@
 """KickBall: push a ball into the gate at x = -5 among 3 distractors; world-frame observations (ENVS.md).
 
-Success: ball centre x < gate_x and |y| < gate_half_width: +1, episode ends. No failure condition.
+Success: ball centre x < gate_x and |y| < gate_half_width: +1, episode ends. No failure condition by default
+(ENVS.md); `failure_margin` adds GoalTask's kind, on the ball, as a departure.
 """
 
 from __future__ import annotations
@@ -63,6 +64,12 @@ class KickBallConfig(DiffDriveConfig):
     # 0.43 of the kick's speed there against 0.71 here. A departure, for finding out why KickBall falls short;
     # a model value like ball_damping.
     ball_inertia: float = 0.0
+    # GoalTask's failure, for the ball: once the ball is farther from the gate's centre (in the plane) than it
+    # started by more than this, -1 and the episode ends. 0 (the default): none, as ENVS.md has it and as the
+    # reference's KickingBallTask reads (KICKBALL.md); the paper's appendix says both SocialRobot tasks end "when
+    # the goal is out of range". A departure, for finding out why KickBall falls short: GoalTask's HIDIO got going
+    # early from its failure's -1 and stalled at the random rate without it (KICKBALL.md, 2026-12-19).
+    failure_margin: float = 0.0
 
     def validate(self) -> None:
         super().validate()
@@ -79,6 +86,9 @@ class KickBallConfig(DiffDriveConfig):
         if not (math.isfinite(self.ball_inertia) and self.ball_inertia >= 0):
             raise ValueError(f"ball_inertia must be a finite moment of inertia >= 0 in kg m^2 (0: the geom's solid "
                              f"sphere, ENVS.md's ball; the reference's 0.00323), got {self.ball_inertia}")
+        if not (math.isfinite(self.failure_margin) and self.failure_margin >= 0):
+            raise ValueError(f"failure_margin must be a finite distance >= 0 in m (0: no failure, ENVS.md's task), "
+                             f"got {self.failure_margin}")
 
 
 class KickBall(DiffDriveTask):
@@ -92,8 +102,9 @@ class KickBall(DiffDriveTask):
 
     def __init__(self, config: KickBallConfig | None = None):
         super().__init__(config)
-        if self.config.shaping:  # its term is logged only where it exists: the sparse task's state is as before
-            self.task_metrics = (*type(self).task_metrics, "reward_shaping")
+        # Optional terms are logged only where they exist: the spec's task's state is as before.
+        self.task_metrics = (*type(self).task_metrics, *(["reward_shaping"] if self.config.shaping else []),
+                             *(["ball_failure"] if self.config.failure_margin else []))
         self._ball_body = self.body_id("ball")
         self._gate_body = self.body_id("gate")
 
@@ -128,6 +139,8 @@ class KickBall(DiffDriveTask):
         ball_q = jnp.concatenate([ball[0], jnp.array([BALL_RADIUS, 1.0, 0.0, 0.0, 0.0])])
         qpos = jnp.concatenate([jnp.zeros(3), ball_q]).astype(jnp.float32)
         info = {"wheel_angle": jnp.zeros(2), "wheel_speed": jnp.zeros(2)}
+        if c.failure_margin:
+            info["init_ball_distance"] = self.ball_to_gate(ball[0])
         return qpos, jnp.zeros(9, jnp.float32), mocap, info
 
     def ball_pos(self, data):
@@ -156,11 +169,14 @@ class KickBall(DiffDriveTask):
         ]
         return jnp.concatenate(parts).astype(jnp.float32)
 
+    def ball_to_gate(self, ball_xy) -> jax.Array:
+        """The ball's distance to the gate's centre, in the plane."""
+        return jnp.linalg.norm(ball_xy - jnp.array([self.config.gate_x, 0.0], jnp.float32))
+
     def potential(self, data) -> jax.Array:
         """-(ball to the gate's centre + robot to the ball), in the plane: the shaping's potential."""
         ball, (xy, _) = self.ball_pos(data)[:2], self.robot_pose(data)
-        gate = jnp.array([self.config.gate_x, 0.0], jnp.float32)
-        return -(jnp.linalg.norm(ball - gate) + jnp.linalg.norm(xy - ball))
+        return -(self.ball_to_gate(ball) + jnp.linalg.norm(xy - ball))
 
     def _task_step(self, state: State, data, action):
         c = self.config
@@ -170,9 +186,15 @@ class KickBall(DiffDriveTask):
         terms = {"reward_goal": goal_term, **self.penalties(data, action), "ball_x": ball[0],
                  "ball_speed": jnp.linalg.norm(data.qvel[3:5]),
                  "ball_out": (ball[0] > c.arena_half).astype(jnp.float32)}
+        done = goal_term
+        if c.failure_margin:  # Python branches on the config: the spec's task's program is unchanged
+            failure = (self.ball_to_gate(ball[:2]) > state.info["init_ball_distance"] + c.failure_margin) & ~success
+            terms["ball_failure"] = failure.astype(jnp.float32)
+            goal_term, done = goal_term - terms["ball_failure"], jnp.maximum(done, terms["ball_failure"])
+            terms["reward_goal"] = goal_term
         reward = goal_term + terms["reward_action"] + terms["reward_distractor"]
-        if c.shaping:  # a Python branch on the config: the sparse task's program is unchanged
+        if c.shaping:
             terms["reward_shaping"] = c.shaping * (self.potential(data) - self.potential(state.pipeline_state))
             reward = reward + terms["reward_shaping"]
         info = self.advance_wheels(state.info, action)
-        return self._observe(data, info), reward, goal_term, goal_term, terms, info
+        return self._observe(data, info), reward, done, success.astype(jnp.float32), terms, info

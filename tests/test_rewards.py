@@ -155,6 +155,38 @@ def test_kick_ball_shaping_is_the_potential_difference_and_off_by_default():
         envs_mjx.make("kick_ball", shaping=-1.0)
 
 
+def test_kick_ball_failure_margin_ends_an_episode_whose_ball_strays_and_is_off_by_default():
+    """With failure_margin m, a ball farther from the gate's centre than it started by more than m scores -1 and
+    ends the episode (GoalTask's failure, for the ball); by more than 0 but less than m, nothing; the spec's task
+    (the default) has no such term and never fails."""
+    from envs_mjx.kick_ball import KickBall, KickBallConfig
+
+    failing, spec = KickBall(KickBallConfig(failure_margin=1.0)), envs_mjx.make("kick_ball")
+    key = jax.random.PRNGKey(3)
+    s = jax.jit(failing.reset)(key)
+    start = float(s.info["init_ball_distance"])
+    ball = np.asarray(s.pipeline_state.qpos[3:5])
+    np.testing.assert_allclose(start, np.hypot(ball[0] + 5.0, ball[1]), rtol=1e-6)
+    away = (ball - [-5.0, 0.0]) / np.linalg.norm(ball - [-5.0, 0.0])  # the unit vector from the gate to the ball
+
+    def moved(metres):
+        q = s.pipeline_state.qpos.at[3:5].set(jnp.asarray(ball + metres * away, jnp.float32))
+        return s.pipeline_state.replace(qpos=q)
+
+    r_in, done_in, succ_in, terms_in = _task(failing, s, moved(0.9), np.zeros(2))
+    assert (done_in, succ_in, terms_in["ball_failure"], terms_in["reward_goal"]) == (0.0, 0.0, 0.0, 0.0)
+    r_out, done_out, succ_out, terms_out = _task(failing, s, moved(1.1), np.zeros(2))
+    assert (done_out, succ_out, terms_out["ball_failure"], terms_out["reward_goal"]) == (1.0, 0.0, 1.0, -1.0)
+    assert r_out == pytest.approx(r_in - 1.0, abs=1e-6)
+    s0 = _reset("kick_ball")  # the spec's task: a ball 10 m off is no failure
+    far = s0.pipeline_state.replace(qpos=s0.pipeline_state.qpos.at[3:5].set(jnp.asarray([8.0, 8.0])))
+    _, done, _, terms = _task(spec, s0, far, np.zeros(2))
+    assert done == 0.0 and "ball_failure" not in terms and "init_ball_distance" not in s0.info
+    assert "ball_failure" in failing.task_metrics and "ball_failure" not in spec.task_metrics
+    with pytest.raises(ValueError, match=r"failure_margin must be a finite distance >= 0.*got -2.0"):
+        envs_mjx.make("kick_ball", failure_margin=-2.0)
+
+
 def test_kick_ball_distractors_left_out_of_play_are_parked_outside_the_arena():
     """num_distractors < 3 keeps the first ones where the default draw puts them (the ball too) and parks the
     rest far outside, where no penalty reaches the robot; a count the model lacks is refused."""
