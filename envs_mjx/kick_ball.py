@@ -182,16 +182,16 @@ class KickBall(DiffDriveTask):
         c = self.config
         ball = self.ball_pos(data)
         success = (ball[0] < c.gate_x) & (jnp.abs(ball[1]) < c.gate_half_width)
-        goal_term = success.astype(jnp.float32)
+        # As GoalTask's: success - failure, ending on either. Python branches on the config (here and for the
+        # shaping): the spec's task has neither term in its state, and its program computes the same.
+        failure = ((self.ball_to_gate(ball[:2]) > state.info["init_ball_distance"] + c.failure_margin) & ~success
+                   if c.failure_margin else jnp.zeros_like(success))
+        goal_term = success.astype(jnp.float32) - failure.astype(jnp.float32)
         terms = {"reward_goal": goal_term, **self.penalties(data, action), "ball_x": ball[0],
                  "ball_speed": jnp.linalg.norm(data.qvel[3:5]),
-                 "ball_out": (ball[0] > c.arena_half).astype(jnp.float32)}
-        done = goal_term
-        if c.failure_margin:  # Python branches on the config: the spec's task's program is unchanged
-            failure = (self.ball_to_gate(ball[:2]) > state.info["init_ball_distance"] + c.failure_margin) & ~success
-            terms["ball_failure"] = failure.astype(jnp.float32)
-            goal_term, done = goal_term - terms["ball_failure"], jnp.maximum(done, terms["ball_failure"])
-            terms["reward_goal"] = goal_term
+                 "ball_out": (ball[0] > c.arena_half).astype(jnp.float32),
+                 **({"ball_failure": failure.astype(jnp.float32)} if c.failure_margin else {})}
+        done = (success | failure).astype(jnp.float32)
         reward = goal_term + terms["reward_action"] + terms["reward_distractor"]
         if c.shaping:
             terms["reward_shaping"] = c.shaping * (self.potential(data) - self.potential(state.pipeline_state))
