@@ -43,7 +43,7 @@ from hidio_jax import compile_cache
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
-from hidio_jax.loop import TRACE_COUNTS, compile_ahead, finish_ahead, for_steps_left, summarize
+from hidio_jax.loop import TRACE_COUNTS, TimeLimit, compile_ahead, finish_ahead, for_steps_left, summarize
 from hidio_jax.run_log import RunLog, rewind, versions, write_config, write_json_atomic
 from hidio_jax.train import eval_summary, parse_sets
 
@@ -96,11 +96,12 @@ def grid(env: str, features, ks, shortsighted, seeds, steps: int, overrides: dic
 
 
 def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out_dir: str, progress: bool = True,
-                  time_limit_s: float | None = None, devices: int = 1) -> dict:
+                  time_limit_s: float | None = None, devices: int = 1, finish_grace_s: float = 0.0) -> dict:
     """Train the runs in one program, each logging to out_dir/runs/<name>/metrics.jsonl, checkpointing the
     stacked state under out_dir/checkpoints every loop.checkpoint_every env steps (and at the end, and when the
     time limit stops it); a call on an out_dir holding checkpoints of the same runs resumes from the latest.
-    `devices`: the runs spread over this many local devices (hidio_jax/batched.py).
+    `devices`: the runs spread over this many local devices (hidio_jax/batched.py). At the time limit, runs that can
+    end within `finish_grace_s` more go on to it (hidio_jax/loop.py TimeLimit).
     Returns {"finished", "env_steps", "curves" (name -> eval points, from the metrics files), timings}."""
     from hidio_jax import checkpoint as ckpt
 
@@ -142,7 +143,8 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     every = loop.eval_every
     next_eval = None if not every else (0 if steps == 0 else (steps // every + 1) * every)
     next_save = (steps // loop.checkpoint_every + 1) * loop.checkpoint_every if saver else None
-    first_chunk_s, short = None, {}
+    first_chunk_s, short, eval_s = None, {}, 0.0
+    limit = TimeLimit(time_limit_s, t_start, finish_grace_s)
     try:
         while steps < loop.total_steps:
             t0 = time.perf_counter()
@@ -152,12 +154,14 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
             dt = time.perf_counter() - t0
             first_chunk_s = dt if first_chunk_s is None else first_chunk_s
             done = new_steps >= loop.total_steps
-            out_of_time = time_limit_s is not None and time.perf_counter() - t_start >= time_limit_s
             evals, t_eval = None, time.perf_counter()
             if next_eval is not None and (new_steps >= next_eval or done):
                 evals = jax.device_get(runs.evaluate(state.agent, runs.eval_keys(new_steps)))
                 next_eval = (new_steps // every + 1) * every
             t_eval, rates = time.perf_counter() - t_eval, []
+            eval_s = t_eval if evals is not None else eval_s  # the latest: the first one's includes its compile
+            out_of_time = limit.reached(runs, loop.total_steps - new_steps, loop.env_steps_per_iteration, short,
+                                        (new_steps - steps) / dt, eval_s)
             metrics = jax.device_get(metrics)  # once per chunk, then sliced on the host
             wall = time.perf_counter() - t_start
             for r, log in enumerate(logs):
@@ -182,8 +186,7 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
                 bar.set_postfix({"sps": f"{(new_steps - steps) * len(cfgs) / dt:,.0f}"})
             if not done and not out_of_time:
                 compile_ahead(runs, state, loop.total_steps - new_steps, loop.env_steps_per_iteration, short,
-                              None if time_limit_s is None else time_limit_s - (time.perf_counter() - t_start),
-                              (new_steps - steps) / dt)
+                              limit.left(), (new_steps - steps) / dt)
             steps = new_steps
             if out_of_time and not done:
                 print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps per run", flush=True)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import threading
+import time
 from typing import Any
 
 import flax.struct
@@ -242,8 +243,9 @@ def compile_ahead(runner, state, steps_left: int, steps_per_iteration: int, cach
     chunk, where the short one is the next call anyway, or on a mesh (its chunk is built at its first call).
     Where a run's steps per iteration vary (action repeat counts the steps an env really made), the length
     guessed here may not be the one needed: the run then compiles that one at its end, as without this.
-    With `seconds_left` (a time limit), only where the run would reach its end within it at `steps_per_s`: a
-    command that stops first would compile for a later one, and wait for the compile before it exits.
+    With `seconds_left` (to a time limit, its grace included: TimeLimit.left), only where the run would reach its
+    end within it at `steps_per_s`: a command that stops first would compile for a later one, and wait for the
+    compile before it exits.
     Returns whether a compile started; finish_ahead(cache) waits for it."""
     trainer = getattr(runner, "trainer", runner)
     left = -(-steps_left // steps_per_iteration)
@@ -266,6 +268,55 @@ def compile_ahead(runner, state, steps_left: int, steps_per_iteration: int, cach
     cache[_AHEAD] = ahead
     ahead["thread"].start()
     return True
+
+
+def may_finish(runner, steps_left: int, steps_per_iteration: int, cache: dict, seconds_needed: float,
+               seconds_allowed: float) -> bool:
+    """Whether a run that has reached its time limit should rather go on to its end: the rest takes
+    `seconds_needed` (its chunks at the measured rate, and the final evaluation), no more than `seconds_allowed`,
+    and waits on no compile, because it ends on whole chunks or its short chunk has been compiled ahead
+    (compile_ahead, which plans for the limit and its grace; a compile still running would take up to half a
+    minute more, so that run stops, as without a grace)."""
+    if seconds_needed > seconds_allowed:
+        return False
+    trainer = getattr(runner, "trainer", runner)
+    last = -(-steps_left // steps_per_iteration) % trainer.scan_iterations
+    ahead = cache.get(_AHEAD)
+    return last == 0 or (ahead is not None and ahead["left"] == last and "compiled" in ahead)
+
+
+@dataclasses.dataclass
+class TimeLimit:
+    """A command's wall-clock limit for a training loop: `seconds` (None: none) counted from `start` (a
+    time.perf_counter() value), and a grace of `grace_s` past it in which a run that can finish does (may_finish).
+    A stop costs the next command its start, its restore of the replay and its compile (a minute or more on a GPU)
+    and a checkpoint holding the replay; a run that finishes pays neither. On 2026-12-24 a GoalTask group stopped
+    8K env steps short of its 5M, and the machine that held its checkpoints was taken back before the next
+    command came (README)."""
+
+    seconds: float | None
+    start: float
+    grace_s: float = 0.0
+    going_on: bool = False
+
+    def left(self) -> float | None:
+        """Seconds to the end of the grace (what compile_ahead may plan for), None without a limit."""
+        return None if self.seconds is None else self.seconds + self.grace_s - (time.perf_counter() - self.start)
+
+    def reached(self, runner, steps_left: int, steps_per_iteration: int, cache: dict, steps_per_s: float,
+                eval_s: float) -> bool:
+        """Whether the run stops here, after a chunk (and its evaluation) with `steps_left` env steps to go at
+        `steps_per_s`, `eval_s` the time of its latest evaluation (the final one's estimate)."""
+        if self.seconds is None or time.perf_counter() - self.start < self.seconds:
+            return False
+        if steps_left > 0 and steps_per_s > 0 and may_finish(runner, steps_left, steps_per_iteration, cache,
+                                                             steps_left / steps_per_s + eval_s, self.left()):
+            if not self.going_on:
+                print(f"time limit ({self.seconds:.0f}s) reached with {steps_left} env steps to go; going on to the "
+                      f"end, within its {self.grace_s:.0f}s grace", flush=True)
+                self.going_on = True
+            return False
+        return True
 
 
 def finish_ahead(cache: dict) -> None:

@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 import datetime
 import json
+import math
 import os
 import sys
 import time
@@ -28,7 +29,7 @@ from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
 from hidio_jax.evaluate import binomial_ci, eval_key
 from hidio_jax.experiment import build
-from hidio_jax.loop import compile_ahead, finish_ahead, for_steps_left, summarize
+from hidio_jax.loop import TimeLimit, compile_ahead, finish_ahead, for_steps_left, summarize
 from hidio_jax.run_log import RunLog, rewind, versions, write_config
 
 
@@ -81,14 +82,16 @@ def describe(cfg: config_lib.ExperimentConfig) -> str:
 
 
 def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, tensorboard: bool = True,
-        resume: bool = False, time_limit_s: float | None = None, started: float | None = None) -> dict:
+        resume: bool = False, time_limit_s: float | None = None, started: float | None = None,
+        finish_grace_s: float = 0.0) -> dict:
     """Train to cfg.loop.total_steps; returns the last evaluation. Python API of `make train`.
 
     With resume, the state comes from the run dir's latest checkpoint and the run goes on from there: the same
     iterations, keys and data as a run never stopped. With time_limit_s, the run stops after the first chunk that
     ends past it, with a checkpoint there, so that a job cut at a fixed wall-clock (a GPU command) loses nothing.
     The limit counts from `started` (a time.perf_counter() value; the command line passes its process's start,
-    hidio_jax/clock.py), by default from this call."""
+    hidio_jax/clock.py), by default from this call. A run at the limit that can end within `finish_grace_s` more
+    goes on to its end instead (hidio_jax/loop.py TimeLimit)."""
     limit_from = time.perf_counter() if started is None else started
     from hidio_jax import checkpoint as ckpt
 
@@ -131,7 +134,8 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
 
         bar = tqdm(total=cfg.loop.total_steps, initial=steps, unit="step", unit_scale=True, dynamic_ncols=True,
                    file=sys.stdout)
-    last_eval, t_start, short = {}, time.perf_counter(), {}
+    last_eval, t_start, short, eval_s = {}, time.perf_counter(), {}, 0.0
+    limit = TimeLimit(time_limit_s, limit_from, finish_grace_s)
     try:
         while steps < cfg.loop.total_steps:
             t0 = time.perf_counter()
@@ -144,11 +148,14 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
                           env_steps_per_s=(new_steps - steps) / dt, wall_s=time.perf_counter() - t_start,
                           total_wall_s=wall_before + time.perf_counter() - t_start)
             done = new_steps >= cfg.loop.total_steps
-            out_of_time = time_limit_s is not None and time.perf_counter() - limit_from >= time_limit_s
             if next_eval is not None and (new_steps >= next_eval or done):
+                t_eval = time.perf_counter()
                 last_eval = evaluation(exp, state.agent, eval_key(cfg.loop.seed, new_steps))
+                eval_s = time.perf_counter() - t_eval  # the latest: the first one's includes its compile
                 record.update({f"eval_{k}": v for k, v in last_eval.items()})
                 next_eval = (new_steps // every + 1) * every
+            out_of_time = limit.reached(exp.trainer, cfg.loop.total_steps - new_steps,
+                                        cfg.loop.env_steps_per_iteration, short, record["env_steps_per_s"], eval_s)
             log.write(record)
             if "eval_success_rate" in record:  # after the write, so that the curve holds this evaluation
                 log.plot(f"{cfg.algo} on {cfg.env}")
@@ -167,9 +174,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
             steps = new_steps
             if not done and not out_of_time:
                 compile_ahead(exp.trainer, state, cfg.loop.total_steps - steps, cfg.loop.env_steps_per_iteration,
-                              short,
-                              None if time_limit_s is None else time_limit_s - (time.perf_counter() - limit_from),
-                              record["env_steps_per_s"])
+                              short, limit.left(), record["env_steps_per_s"])
             if out_of_time and not done:
                 print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps; "
                       + (f"continue with --resume {run_dir}" if saver else "no checkpoint (loop.checkpoint_every=0)"),
@@ -263,8 +268,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop after the chunk that ends past this wall-clock, counted from the command's start, "
                         "with a checkpoint (resume later)")
+    p.add_argument("--finish-grace", type=float, default=0.0, metavar="SECONDS",
+                   help="with --time-limit: a run that can end within this much past the limit (its short last "
+                        "chunk compiled ahead, the rest at the measured rate) goes on to its end instead of stopping")
     p.add_argument("--no-progress", action="store_true")
     return p
+
+
+def check_finish_grace(grace_s: float, time_limit_s: float | None) -> None:
+    """--finish-grace is a finite number of seconds >= 0, and more than 0 only beside a --time-limit."""
+    if not (math.isfinite(grace_s) and grace_s >= 0):
+        raise ValueError(f"--finish-grace must be a finite number of seconds >= 0, got {grace_s}")
+    if grace_s and time_limit_s is None:
+        raise ValueError(f"--finish-grace {grace_s:g} needs a --time-limit to be a grace past")
 
 
 def main(argv=None, started: float | None = None) -> int:
@@ -279,6 +295,10 @@ def main(argv=None, started: float | None = None) -> int:
     compile_cache.enable()
     if args.steps is not None:
         args.steps = int(args.steps)
+    try:
+        check_finish_grace(args.finish_grace, args.time_limit)
+    except ValueError as e:
+        parser.error(str(e))
     from hidio_jax.checkpoint import CheckpointError
 
     try:
@@ -297,7 +317,7 @@ def main(argv=None, started: float | None = None) -> int:
         return 2
     try:
         run(cfg, run_dir, progress=not args.no_progress, resume=bool(args.resume), time_limit_s=args.time_limit,
-            started=started)
+            started=started, finish_grace_s=args.finish_grace)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

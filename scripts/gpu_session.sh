@@ -19,19 +19,28 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader 2>/dev/null
 if [ "$MARGIN_S" -lt 30 ]; then
   echo "MARGIN_S=${MARGIN_S} is too small: the stop's checkpoint and the watchdog (20 s) need >= 30 s" >&2; exit 2
 fi
+# GRACE_S of the margin: a group at its time limit that can end within it goes on to its end rather than leave a
+# few chunks to the next command (--finish-grace, hidio_jax/loop.py TimeLimit). By default what the margin holds
+# beyond those 30 s, at most 15 (2026-12-24: a GoalTask group stopped 8K env steps short of its 5M, and its
+# machine was taken back before the next command).
+: "${GRACE_S:=$(( MARGIN_S - 30 < 15 ? MARGIN_S - 30 : 15 ))}"
+if [ "$GRACE_S" -lt 0 ] || [ $((MARGIN_S - GRACE_S)) -lt 30 ]; then
+  echo "GRACE_S=${GRACE_S} must be >= 0 and leave 30 s of MARGIN_S=${MARGIN_S} (the watchdog's 20 s and the" \
+    "checkpoint's)" >&2; exit 2
+fi
 left=$((BUDGET_S - SECONDS - MARGIN_S))
 # A run that stalls past its time limit (a chunk that never returns) would take the log with it when the device
 # kills the command: the watchdog sends SIGABRT 20 s before the budget ends, and faulthandler writes every
 # thread's stack into the log, which comes back with the tarball. The filter drops the config's JSON dump.
 watchdog=$((left + MARGIN_S - 20))
-echo "reproduce for at most ${left}s (stacks dumped at ${watchdog}s if it is still running)"
+echo "reproduce for at most ${left}s, ${GRACE_S}s more to finish a group (stacks dumped at ${watchdog}s if it is still running)"
 mkdir -p "$OUT/$NAME"
 # The card's load every 30 s beside it (gpu.csv): a stall with the GPU at 100% is a kernel, at 0% the host.
 nvidia-smi --query-gpu=timestamp,utilization.gpu,memory.used --format=csv -l 30 >"$OUT/$NAME/gpu.csv" 2>/dev/null &
 smi=$!
 timeout -s ABRT -k 10 "$watchdog" \
   $PY -X faulthandler -m experiments.reproduce --task "$TASK" --out "runs/$NAME" --results "runs/$NAME" \
-  --time-limit "$left" "$@" 2>&1 \
+  --time-limit "$left" --finish-grace "$GRACE_S" "$@" 2>&1 \
   | awk '/^  File |^Thread |^Current thread |^Fatal Python/ {print; fflush(); next}
          /^Failed to import|^ "|^  |^ }|^[{}]/ {next} {print; fflush()}' \
   | tee "$OUT/$NAME/reproduce.log" | tail -n 60

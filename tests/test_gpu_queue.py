@@ -14,14 +14,15 @@ from experiments.reproduce import driver
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 # Stands in for `python3 -X faulthandler -m experiments.reproduce --task T --out runs/NAME ... --time-limit L
-# --methods M`: it logs each call, then finishes the group, or (once, for names in FAKE_CUT) stops it unfinished,
+# --finish-grace G --methods M`: it logs each call, then finishes the group, or (once, for names in FAKE_CUT) stops it unfinished,
 # or (for names in FAKE_FAIL) fails before its last line, as a refused checkpoint does.
 STUB = f"""#!/usr/bin/env bash
 while [ $# -gt 0 ]; do
-  case "$1" in --out) out=$2; shift;; --time-limit) limit=$2; shift;; --methods) methods=$2; shift;; esac; shift
+  case "$1" in --out) out=$2; shift;; --time-limit) limit=$2; shift;; --methods) methods=$2; shift;;
+    --finish-grace) grace=$2; shift;; esac; shift
 done
 name=$(basename "$out"); mkdir -p "$out"
-echo "$name $methods $limit" >> "$FAKE_CALLS"
+echo "$name $methods $limit $grace" >> "$FAKE_CALLS"
 case " $FAKE_FAIL " in *" $name "*) echo "error: checkpoint of other runs" >&2; exit 2;; esac
 case " $FAKE_CUT " in *" $name "*) if [ ! -e "$out/cut" ]; then
   touch "$out/cut"; echo "unfinished (run again to resume): a_s0"; echo "{driver.DONE_LINE}"; exit 0; fi;; esac
@@ -58,6 +59,7 @@ def test_groups_run_in_order_and_an_unfinished_one_stops_the_queue_until_the_nex
     # ga finished; kb was cut by its time limit, so gc, after it, did not start in this command.
     assert [c[:2] for c in calls] == [["ga", "hidio_state_action,hidio_action"], ["kb", "hidio_action"]]
     assert int(calls[1][2]) <= int(calls[0][2])  # the second group had what the first left of the budget
+    assert [c[3] for c in calls] == ["10", "10"]  # of the 40 s margin, what the watchdog and checkpoint leave
     assert (tmp_path / "runs/ga/DONE").exists() and not (tmp_path / "runs/kb/DONE").exists()
     assert "kb not finished in this command" in p.stdout
     assert (out / "ga" / "ga.tgz").exists() and (out / "kb" / "reproduce.log").exists()
@@ -99,3 +101,10 @@ def test_a_bad_queue_item_is_refused_before_anything_runs(queue, item):
     p, calls, _ = queue(f"reacher:ok:sac {item}")
     assert p.returncode == 2 and calls == []
     assert f"bad QUEUE item '{item}'" in p.stderr and "task:name:methods" in p.stderr
+
+
+def test_the_grace_comes_out_of_the_margin_and_must_leave_it_30_s(queue):
+    p, calls, _ = queue("reacher:ra:sac", MARGIN_S="120")
+    assert p.returncode == 0 and calls[0][3] == "15"  # at most 15 s by default
+    p, calls, _ = queue("reacher:rb:sac", MARGIN_S="45", GRACE_S="20")
+    assert calls == [] and "GRACE_S=20 must be >= 0 and leave 30 s of MARGIN_S=45" in p.stderr

@@ -99,11 +99,11 @@ def run_dir(out: str, method: str, seed: int) -> str:
 
 def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: int, overrides: dict,
               time_limit_s: float | None, devices: int = 1, env_overrides: dict | None = None,
-              started: float | None = None) -> list[str]:
+              started: float | None = None, finish_grace_s: float = 0.0) -> list[str]:
     """Trains the unfinished groups (one program per algorithm: its methods x seeds vmapped, experiments/sweep.py's
     train_batched; spread over `devices` where their number divides the group) until the time limit; returns the
     names of the runs still unfinished. The limit counts from `started` (a time.perf_counter() value), by default
-    from this call."""
+    from this call; a group at it that can end within `finish_grace_s` more goes on to its end."""
     from experiments.sweep import train_batched
 
     t0 = time.perf_counter() if started is None else started
@@ -124,7 +124,7 @@ def train_all(task: str, methods: list[str], seeds: list[int], out: str, steps: 
         if spread != devices:
             print(f"   {len(cfgs)} runs do not spread over {devices} devices: on one", flush=True)
         if not train_batched(cfgs, names, os.path.join(out, algo), progress=False, time_limit_s=left,
-                             devices=spread)["finished"]:
+                             devices=spread, finish_grace_s=finish_grace_s)["finished"]:
             unfinished += names
     return unfinished
 
@@ -328,6 +328,9 @@ def main(task: str, argv=None, started: float | None = None) -> int:
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop (checkpointed) once this wall-clock, counted from the command's start, is spent; "
                         "a later call resumes")
+    p.add_argument("--finish-grace", type=float, default=0.0, metavar="SECONDS",
+                   help="with --time-limit: a group that can end within this much past the limit goes on to its "
+                        "end instead of stopping (scripts/gpu_session.sh gives it GRACE_S of its margin)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides for all runs")
     p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
                    help="a variant of the task for all runs (typed fields of its config, e.g. shaping=1.0)")
@@ -339,7 +342,7 @@ def main(task: str, argv=None, started: float | None = None) -> int:
     p.add_argument("--card", default=None, help="the card the runs trained on, for runs that did not record it")
     args = p.parse_args(argv)
     from hidio_jax import compile_cache
-    from hidio_jax.train import parse_sets
+    from hidio_jax.train import check_finish_grace, parse_sets
 
     compile_cache.enable()  # the next command of a reproduction loads its groups' programs
     try:
@@ -351,6 +354,7 @@ def main(task: str, argv=None, started: float | None = None) -> int:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
         if args.devices < 1:
             raise ValueError(f"--devices must be >= 1, got {args.devices}")
+        check_finish_grace(args.finish_grace, args.time_limit)
         steps, seeds = int(args.steps), list(range(args.seeds))
         overrides = parse_sets(args.set, "--set")
         env_overrides = config_lib.typed_env_overrides(task, parse_sets(args.env_set, "--env-set"))
@@ -363,7 +367,7 @@ def main(task: str, argv=None, started: float | None = None) -> int:
     try:
         unfinished = [] if args.summarize_only else train_all(task, methods, seeds, args.out, steps, overrides,
                                                               args.time_limit, args.devices, env_overrides,
-                                                              started)
+                                                              started, args.finish_grace)
     except CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
