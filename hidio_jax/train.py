@@ -87,8 +87,9 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     """Train to cfg.loop.total_steps; returns the last evaluation. Python API of `make train`.
 
     With resume, the state comes from the run dir's latest checkpoint and the run goes on from there: the same
-    iterations, keys and data as a run never stopped. With time_limit_s, the run stops after the first chunk that
-    ends past it, with a checkpoint there, so that a job cut at a fixed wall-clock (a GPU command) loses nothing.
+    iterations, keys and data as a run never stopped. With time_limit_s, the run stops after the first chunk (and
+    its evaluation) that ends past it, with a checkpoint there, so that a job cut at a fixed wall-clock (a GPU
+    command) loses nothing.
     The limit counts from `started` (a time.perf_counter() value; the command line passes its process's start,
     hidio_jax/clock.py), by default from this call. A run at the limit that can end within `finish_grace_s` more
     goes on to its end instead (hidio_jax/loop.py TimeLimit)."""

@@ -14,8 +14,8 @@ from experiments.reproduce import driver
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 # Stands in for `python3 -X faulthandler -m experiments.reproduce --task T --out runs/NAME ... --time-limit L
-# --finish-grace G --methods M`: it logs each call, then finishes the group, or (once, for names in FAKE_CUT) stops it unfinished,
-# or (for names in FAKE_FAIL) fails before its last line, as a refused checkpoint does.
+# --finish-grace G --methods M`: it logs each call, then finishes the group, or (once, for names in FAKE_CUT)
+# stops it unfinished, or (for names in FAKE_FAIL) fails before its last line, as a refused checkpoint does.
 STUB = f"""#!/usr/bin/env bash
 while [ $# -gt 0 ]; do
   case "$1" in --out) out=$2; shift;; --time-limit) limit=$2; shift;; --methods) methods=$2; shift;;
