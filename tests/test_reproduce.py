@@ -135,6 +135,13 @@ def test_the_time_limit_counts_from_the_commands_start(tmp_path, monkeypatch):
     # Spent before the driver started: nothing trains, the runs are reported unfinished.
     assert driver.train_all("reacher", ["sac"], [0], out, 1200, {}, 100.0, started=now - 200.0) == ["sac_s0"]
     assert len(limits) == 1
+    # The command line's grace reaches the group (scripts/gpu_session.sh passes GRACE_S).
+    graces = []
+    monkeypatch.setattr(experiments.sweep, "train_batched",
+                        lambda cfgs, names, out_dir, **kw: graces.append(kw["finish_grace_s"]) or {"finished": False})
+    assert driver.main("reacher", ["--methods", "sac", "--seeds", "1", "--out", out, "--results", out,
+                                   "--time-limit", "100", "--finish-grace", "12"]) == 0
+    assert graces == [12.0]
 
 
 def test_bad_input_is_refused_before_training(tmp_path, capsys):
