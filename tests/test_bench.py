@@ -240,3 +240,19 @@ def test_the_split_takes_the_scans_floor_off_each_replay_part_it_timed_alone():
     collect_only = loop.split_row(step_s=1.0, collect_s=1.0, parts={"insert_s": 0.05, "floor_s": 0.02})
     assert collect_only["replay_share_net"] == pytest.approx(0.03)  # no gathers timed: one floor, not two
     assert loop.split_row(1.0, 1.0, {"insert_s": 0.01, "floor_s": 0.02})["replay_share_net"] == 0.0
+
+
+def test_the_env_bench_keys_an_env_set_variant_apart_from_the_task(tmp_path, monkeypatch, capsys):
+    """`--env-set` steps every measurement of the command on that variant of the task, in rows of its own."""
+    import json
+
+    from experiments.bench import envs
+
+    monkeypatch.setenv("OUT", str(tmp_path))
+    envs.main(["--tasks", "point_mass", "--batches", "2", "--steps", "2", "--env-set", "n_substeps=3"])
+    detail = json.load(open(tmp_path / "envs_cpu_detail.json"))
+    assert list(detail["results"]) == ["point_mass[n_substeps=3]"]
+    assert detail["results"]["point_mass[n_substeps=3]"]["2"]["substeps"] == 3
+    with pytest.raises(SystemExit):
+        envs.main(["--tasks", "point_mass", "--batches", "2", "--steps", "2", "--env-set", "nope=1"])
+    assert "nope" in capsys.readouterr().err

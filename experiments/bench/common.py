@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
+import re
 
 import jax
 
@@ -75,3 +76,14 @@ def count_primitives(closed_jaxpr, name: str) -> int:
         return n
 
     return walk(closed_jaxpr.jaxpr)
+
+
+# A row key's first part: the task, its `--env-set` fields in [] and the command's `--set` overrides in {}, each
+# where given, so that a variant's rows never overwrite the default's (or another variant's) in the merged file.
+VARIANT = re.compile(r"([^\[{]+)(?:\[([^\]]*)\])?(?:\{([^}]*)\})?")
+
+
+def variant_key(task: str, env_overrides: dict, overrides: dict) -> str:
+    env = ",".join(f"{k}={v}" for k, v in sorted(env_overrides.items()))
+    sets = ",".join(f"{k}={v}" for k, v in sorted(overrides.items()))
+    return task + (f"[{env}]" if env else "") + (f"{{{sets}}}" if sets else "")

@@ -1,6 +1,7 @@
 """Env throughput: env steps/s of each task through AutoResetBatchEnv, jit(scan(step)) with random actions.
 
     python -m experiments.bench.envs [--tasks reacher,pusher] [--batches 1,256,4096] [--steps 200] [--solver-loops]
+        [--env-set KEY=VALUE ...]
 
 CPU default batches 1, 256, 4096; GPU 4096, 16384, 65536. Writes experiments/results/envs_{cpu,gpu}.json
 ({"card": ..., "<task>": {"<batch>": env_steps_per_s}}) and envs_{cpu,gpu}_detail.json (compile times,
@@ -8,7 +9,8 @@ physics steps/s, settings), then prints a table. `--solver-loops` also times eac
 loop as a scan (`fixed_solver_loop=True`; envs_mjx/fixed_solver.py), and with the scan and the autoreset drawing
 resets on every step (`reset_every_step`: no conditional, so no host sync in the step at all), in the same
 command: the detail JSON gets their figures and their ratios to the default step (the arms' default is the scan:
-for them the other row is MJX's own loop, `mjx_solver_loop`).
+for them the other row is MJX's own loop, `mjx_solver_loop`). `--env-set` measures a variant of each task (for
+example `iterations=3`), in rows keyed `task[KEY=VALUE]` beside the default's.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ import time
 import jax
 
 import envs_mjx
-from experiments.bench.common import RESULTS, device_name, on_gpu, stamp, write_json
+from experiments.bench.common import RESULTS, device_name, on_gpu, stamp, variant_key, write_json
+from hidio_jax import config as config_lib
+from hidio_jax.train import parse_sets
 
 
 def measure(name: str, batch: int, steps: int, reset_every_step: bool = False, **env_overrides) -> dict:
@@ -80,6 +84,8 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=200, help="env steps per measured call (2 arm episodes)")
     p.add_argument("--solver-loops", action="store_true",
                    help="also time the solver loop as a scan, and that with resets drawn every step")
+    p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="task config fields for every measurement, e.g. iterations=3; rows are keyed task[KEY=VALUE]")
     p.add_argument("--merge", action="store_true",
                    help="update the committed results JSON with these tasks/batches, not replace it")
     args = p.parse_args(argv)
@@ -95,29 +101,36 @@ def main(argv=None):
         detail.update(stamp())
         detail["command"] = f"{detail.get('command', '')}; then {command}"
     rows = []
+    try:  # every task's variant is checked before anything is measured
+        variants = {t: config_lib.typed_env_overrides(t, parse_sets(args.env_set, "--env-set")) for t in tasks}
+    except ValueError as e:
+        p.error(str(e))
     for task in tasks:
-        headline.setdefault(task, {})
-        detail["results"].setdefault(task, {})
+        ov = variants[task]
+        key = variant_key(task, ov, {})
+        headline.setdefault(key, {})
+        detail["results"].setdefault(key, {})
         for b in batches:
-            r = measure(task, b, args.steps)
+            r = measure(task, b, args.steps, **ov)
             ratio = ""
             if args.solver_loops:  # the loop that is not the task's default, beside it (the arms' is the scan)
-                if envs_mjx.make(task).config.fixed_solver_loop:
-                    scan, own = dict(r), measure(task, b, args.steps, fixed_solver_loop=False)
+                if envs_mjx.make(task, **ov).config.fixed_solver_loop:
+                    scan, own = dict(r), measure(task, b, args.steps, **{**ov, "fixed_solver_loop": False})
                     r["mjx_solver_loop"] = own
                 else:
-                    scan, own = measure(task, b, args.steps, fixed_solver_loop=True), r
+                    scan, own = measure(task, b, args.steps, **{**ov, "fixed_solver_loop": True}), r
                 r["scan_solver_loop"] = scan
                 r["scan_over_while"] = scan["env_steps_per_s"] / own["env_steps_per_s"]
-                r["no_host_sync"] = free = measure(task, b, args.steps, reset_every_step=True, fixed_solver_loop=True)
+                r["no_host_sync"] = free = measure(task, b, args.steps, reset_every_step=True,
+                                                   **{**ov, "fixed_solver_loop": True})
                 r["no_host_sync_over_default"] = free["env_steps_per_s"] / r["env_steps_per_s"]
                 ratio = (f"  solver loop as a scan {scan['env_steps_per_s']:12,.0f} ({r['scan_over_while']:.3f}x)"
                          f"  + reset every step {free['env_steps_per_s']:12,.0f} "
                          f"({r['no_host_sync_over_default']:.3f}x)")
-            headline[task][str(b)] = round(r["env_steps_per_s"])
-            detail["results"][task][str(b)] = r
-            rows.append((task, b, r["env_steps_per_s"], r["physics_steps_per_s"], r["compile_s"]))
-            print(f"{task:10s} batch {b:6d}: {r['env_steps_per_s']:12,.0f} env steps/s  compile {r['compile_s']:.1f}s"
+            headline[key][str(b)] = round(r["env_steps_per_s"])
+            detail["results"][key][str(b)] = r
+            rows.append((key, b, r["env_steps_per_s"], r["physics_steps_per_s"], r["compile_s"]))
+            print(f"{key:10s} batch {b:6d}: {r['env_steps_per_s']:12,.0f} env steps/s  compile {r['compile_s']:.1f}s"
                   f"{ratio}", flush=True)
             # Written after every measurement, so a run cut short still leaves what it measured.
             write_json(f"envs_{tag}.json", headline)

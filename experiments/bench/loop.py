@@ -44,14 +44,13 @@ import dataclasses
 import fractions
 import json
 import os
-import re
 import sys
 import time
 
 import jax
 
 import envs_mjx
-from experiments.bench.common import RESULTS, commit, device_name, on_gpu, stamp, write_json
+from experiments.bench.common import RESULTS, VARIANT, commit, device_name, on_gpu, stamp, variant_key, write_json
 from experiments.bench.envs import measure as raw_env
 from experiments.bench.learner import time_scanned
 from experiments.bench.sac_vs_brax import brax_sac
@@ -263,15 +262,6 @@ def merged(name: str, card: str) -> dict:
     return old
 
 
-# A row key's first part: the task, its `--env-set` fields in [] and the command's `--set` overrides in {}, each
-# where given, so that a variant's rows never overwrite the default's (or another variant's) in the merged file.
-VARIANT = re.compile(r"([^\[{]+)(?:\[([^\]]*)\])?(?:\{([^}]*)\})?")
-
-
-def variant_key(task: str, env_overrides: dict, overrides: dict) -> str:
-    env = ",".join(f"{k}={v}" for k, v in sorted(env_overrides.items()))
-    sets = ",".join(f"{k}={v}" for k, v in sorted(overrides.items()))
-    return task + (f"[{env}]" if env else "") + (f"{{{sets}}}" if sets else "")
 
 
 def headline(loop: dict) -> dict:
