@@ -22,37 +22,43 @@ import jax
 from mujoco.mjx._src import solver as _solver
 
 
-class _BoundedLax:
-    def __init__(self, max_iter: int):
-        self._max_iter = max_iter
+class _SolverLax:
+    """jax.lax as mjx's solver module sees it inside solver_while_loop: its while_loop is `while_loop`."""
+
+    def __init__(self, while_loop):
+        self.while_loop = while_loop
 
     def __getattr__(self, name):
         return getattr(jax.lax, name)
 
-    def while_loop(self, cond_fun, body_fun, init_val):
-        return _solver._while_loop_scan(cond_fun, body_fun, init_val, self._max_iter)
-
 
 class _SolverJax:
-    def __init__(self, max_iter: int):
-        self.lax = _BoundedLax(max_iter)
+    def __init__(self, while_loop):
+        self.lax = _SolverLax(while_loop)
 
     def __getattr__(self, name):
         return getattr(jax, name)
 
 
-# Held while a trace sees the bounded loop, so that two such traces on two threads (hidio_jax/loop.py compiles a
+# Held while a trace sees the swapped loop, so that two such traces on two threads (hidio_jax/loop.py compiles a
 # run's last chunk on one) never restore the module out of order and leave the swap in place.
 _TRACING = threading.RLock()
 
 
 @contextlib.contextmanager
-def fixed_iterations(max_iter: int):
-    """Within: mjx's solver loop is a scan of `max_iter` (the model's opt.iterations) steps, not a while loop."""
+def solver_while_loop(while_loop):
+    """Within: mjx's solver traces its loop with `while_loop(cond_fun, body_fun, init_val)` instead of
+    jax.lax.while_loop (here a bounded scan; experiments/bench/solver_iterations.py a loop that counts)."""
     with _TRACING:
         saved = _solver.jax
-        _solver.jax = _SolverJax(max_iter)
+        _solver.jax = _SolverJax(while_loop)
         try:
             yield
         finally:
             _solver.jax = saved
+
+
+def fixed_iterations(max_iter: int):
+    """Within: mjx's solver loop is a scan of `max_iter` (the model's opt.iterations) steps, not a while loop."""
+    return solver_while_loop(lambda cond_fun, body_fun, init_val:
+                             _solver._while_loop_scan(cond_fun, body_fun, init_val, max_iter))

@@ -262,8 +262,6 @@ def merged(name: str, card: str) -> dict:
     return old
 
 
-
-
 def headline(loop: dict) -> dict:
     """issue #7's headline from the merged loop results (every command's rows on this card): per task, envs, batch
     and replay ratio, each loop's env steps/s, the raw env's at the same envs, and the ratios between them."""

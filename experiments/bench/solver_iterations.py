@@ -15,14 +15,13 @@ last and writes solver_iterations_<cpu|gpu>.json (under $OUT if set, else experi
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 
 import jax
 import numpy as np
-from mujoco.mjx._src import solver as _solver
 
 import envs_mjx
+from envs_mjx.fixed_solver import solver_while_loop
 from experiments.bench.common import device_name, on_gpu, stamp, write_json
 
 # What the condition's callbacks heard. One list for the process, not one per measurement: jax keeps the traces
@@ -36,38 +35,16 @@ def _heard(c):
     return np.asarray(c)
 
 
-class _CountingLax:
-    """jax.lax for mjx's solver module, its while_loop's condition reporting every evaluation to HEARD."""
+def _counted_while_loop(cond_fun, body_fun, init_val):
+    """jax.lax.while_loop whose condition reports every evaluation to HEARD."""
 
-    def __getattr__(self, name):
-        return getattr(jax.lax, name)
+    def counted(val):
+        c = cond_fun(val)
+        # A callback whose result the loop uses (so that it stays in the program), handed the whole batch in one
+        # call under vmap: jax.debug.callback would be called once per env, in no guaranteed order.
+        return jax.pure_callback(_heard, jax.ShapeDtypeStruct(c.shape, c.dtype), c, vmap_method="expand_dims")
 
-    def while_loop(self, cond_fun, body_fun, init_val):
-        def counted(val):
-            c = cond_fun(val)
-            # A callback whose result the loop uses (so that it stays in the program), handed the whole batch in
-            # one call under vmap: jax.debug.callback would be called once per env, in no guaranteed order.
-            return jax.pure_callback(_heard, jax.ShapeDtypeStruct(c.shape, c.dtype), c, vmap_method="expand_dims")
-
-        return jax.lax.while_loop(counted, body_fun, init_val)
-
-
-class _CountingJax:
-    lax = _CountingLax()
-
-    def __getattr__(self, name):
-        return getattr(jax, name)
-
-
-@contextlib.contextmanager
-def counting():
-    """Within: mjx's solver loop is traced to report its condition (a bool per env) to HEARD on every evaluation."""
-    saved = _solver.jax
-    _solver.jax = _CountingJax()
-    try:
-        yield
-    finally:
-        _solver.jax = saved
+    return jax.lax.while_loop(counted, body_fun, init_val)
 
 
 def measure(task: str, batch: int, steps: int) -> dict:
@@ -82,7 +59,7 @@ def measure(task: str, batch: int, steps: int) -> dict:
         return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
 
     state = jax.jit(benv.reset)(jax.random.PRNGKey(0))
-    with counting():
+    with solver_while_loop(_counted_while_loop):
         fn = jax.jit(roll).lower(state, jax.random.PRNGKey(1)).compile()
     HEARD.clear()
     jax.block_until_ready(fn(state, jax.random.PRNGKey(1)))
