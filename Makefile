@@ -87,7 +87,7 @@ bench-learner: $(STAMP)
 	$(BIN)/python -m experiments.bench.learner
 
 # make bench-loop [ENV=pusher] [ARGS="--ratios 1,8,64 --brax --raw"]: the training loop's env steps/s, its time
-# split, compile time and memory (issue #7); on the GPU machine see scripts/gpu_flags.sh
+# split, compile time and memory (issue #7); on the GPU machine see scripts/gpu/gpu_flags.sh
 bench-loop: $(STAMP)
 	$(BIN)/python -m experiments.bench.loop --task $(or $(ENV),pusher) $(ARGS)
 

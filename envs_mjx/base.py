@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import math
 import os
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -58,19 +57,10 @@ class TaskConfig:
     # checkpoint does not hold it
     # against a resume (hidio_jax/checkpoint.py identity): it changes how a step is computed, not what.
     fixed_solver_loop: bool = False
-    # What the time limit means. None (the authors' tasks): a truncation, bootstrapped from the last observation. A
-    # number: a failure, the episode terminated (no bootstrap) with this reward added on its last step, as SocialRobot's
-    # sparse
-    # GoalTask and KickingBallTask would end one at their own time limit (reward -1, done), which the reference's
-    # configs set a million steps out, leaving the end to a truncating wrapper (docs/notebook/kickball_search.md). A
-    # departure, for finding out why KickBall falls short.
-    timeout_reward: float | None = None
 
     def validate(self) -> None:
         if self.episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
-        if self.timeout_reward is not None and not math.isfinite(self.timeout_reward):
-            raise ValueError(f"timeout_reward must be finite or None, got {self.timeout_reward}")
         if self.n_substeps < 1:
             raise ValueError(f"n_substeps must be >= 1, got {self.n_substeps}")
         if not self.timestep > 0:

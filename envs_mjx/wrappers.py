@@ -4,8 +4,7 @@ Unlike brax's AutoResetWrapper (and MuJoCo Playground's), a finished env is not 
 each slot keeps its own key and calls `reset` with a new subkey, so every episode has a new goal/position. The
 step that ends an episode returns the reset observation in `obs`, and the true last observation in
 `info['final_obs']`, with `info['termination']` (task ended: no bootstrap) and `info['truncation']` (time limit:
-bootstrap from final_obs) kept apart; `done` is their union. A task whose config sets `timeout_reward` makes
-the time limit a termination instead, with that reward added (envs_mjx/base.py TaskConfig).
+bootstrap from final_obs) kept apart; `done` is their union.
 """
 
 from __future__ import annotations
@@ -46,7 +45,6 @@ class AutoResetBatchEnv(Wrapper):
         self.episode_length = int(episode_length if episode_length is not None else env.episode_length)
         if self.episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
-        self.timeout_reward = getattr(getattr(env.unwrapped, "config", None), "timeout_reward", None)
 
     def _reset_slots(self, keys: jax.Array) -> tuple[State, jax.Array]:
         keys, sub = jnp.split(jax.vmap(jax.random.split)(keys), 2, axis=1)
@@ -76,12 +74,8 @@ class AutoResetBatchEnv(Wrapper):
         nxt = jax.vmap(self.env.step)(inner, action)
 
         steps = own["steps"] + 1
-        timed_out = ((steps >= self.episode_length) & (nxt.done == 0)).astype(jnp.float32)
-        if self.timeout_reward is None:
-            termination, truncation, reward = nxt.done, timed_out, nxt.reward
-        else:
-            termination, truncation = jnp.maximum(nxt.done, timed_out), jnp.zeros_like(timed_out)
-            reward = nxt.reward + self.timeout_reward * timed_out
+        termination, reward = nxt.done, nxt.reward
+        truncation = ((steps >= self.episode_length) & (nxt.done == 0)).astype(jnp.float32)
         done = jnp.maximum(termination, truncation)
         ep_return = own["episode_return"] + reward
         ep_length = own["episode_length"] + 1

@@ -43,9 +43,11 @@ from hidio_jax import compile_cache
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
-from hidio_jax.loop import TRACE_COUNTS, TimeLimit, compile_ahead, finish_ahead, for_steps_left, summarize
+from hidio_jax.evaluate import eval_summary
+from hidio_jax.loop import TRACE_COUNTS
 from hidio_jax.run_log import RunLog, rewind, versions, write_config, write_json_atomic
-from hidio_jax.train import eval_summary, parse_sets
+from hidio_jax.runner import Chunk, TimeLimit, env_steps_of, run_chunks, summarize
+from hidio_jax.train import parse_sets
 
 
 def run_name(feature: str, k: int, shortsighted: str, seed: int, pretrain_steps: int = 0) -> str:
@@ -101,7 +103,7 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     stacked state under out_dir/checkpoints every loop.checkpoint_every env steps (and at the end, and when the
     time limit stops it); a call on an out_dir holding checkpoints of the same runs resumes from the latest.
     `devices`: the runs spread over this many local devices (hidio_jax/batched.py). At the time limit, runs that can
-    end within `finish_grace_s` more go on to it (hidio_jax/loop.py TimeLimit).
+    end within `finish_grace_s` more go on to it (hidio_jax/runner.py TimeLimit).
     Returns {"finished", "env_steps", "curves" (name -> eval points, from the metrics files), timings}."""
     from hidio_jax import checkpoint as ckpt
 
@@ -133,72 +135,51 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
           flush=True)
     t_init = time.perf_counter() - t_start
     traces0 = TRACE_COUNTS["batched_chunk"]
-    steps = int(state.env_steps[0])
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=loop.total_steps * len(cfgs), initial=steps * len(cfgs), unit="step", unit_scale=True,
-                   dynamic_ncols=True, file=sys.stdout, desc=f"{len(cfgs)} runs")
-    every = loop.eval_every
-    next_eval = None if not every else (0 if steps == 0 else (steps // every + 1) * every)
-    next_save = (steps // loop.checkpoint_every + 1) * loop.checkpoint_every if saver else None
-    first_chunk_s, short, eval_s = None, {}, 0.0
-    limit = TimeLimit(time_limit_s, t_start, finish_grace_s)
+        bar = tqdm(total=loop.total_steps * len(cfgs), initial=env_steps_of(state) * len(cfgs), unit="step",
+                   unit_scale=True, dynamic_ncols=True, file=sys.stdout, desc=f"{len(cfgs)} runs")
+    first_chunk_s = None
+
+    def report(c: Chunk) -> None:
+        nonlocal first_chunk_s
+        first_chunk_s = c.seconds if first_chunk_s is None else first_chunk_s
+        wall, rates = time.perf_counter() - t_start, []
+        for r, log in enumerate(logs):
+            record = summarize(run_slice(c.metrics, r, axis=1))
+            record.update(env_steps=c.env_steps, env_steps_per_s=c.env_steps_per_s, wall_s=wall,
+                          total_wall_s=wall_before[r] + wall)
+            if c.evals is not None:
+                ev = eval_summary(run_slice(c.evals, r), loop.eval_episodes)
+                record.update({f"eval_{k}": v for k, v in ev.items()})
+                rates.append(round(float(ev["success_rate"]), 2))
+            log.write(record)
+        if c.evals is not None and bar is None:  # a log line per evaluation where no bar shows the progress
+            print(f"{c.env_steps} env steps per run, {c.env_steps_per_s:,.0f} env steps/s per run, {wall:.0f}s "
+                  f"(this chunk {c.seconds:.1f}s, its eval {c.eval_seconds:.1f}s); eval success {rates}", flush=True)
+        if bar is not None:
+            bar.update((c.env_steps - c.steps_before) * len(cfgs))
+            bar.set_postfix({"sps": f"{c.env_steps_per_s * len(cfgs):,.0f}"})
+
+    def save(env_steps: int, state, stopping: bool) -> None:
+        saver.save(env_steps, state, cfgs[0], runs.agent.policy_params(state.agent),
+                   ckpt.keeps_replay(loop, state.replay, stopping=stopping), extra_meta={"runs": identities})
+
     try:
-        while steps < loop.total_steps:
-            t0 = time.perf_counter()
-            state, metrics = for_steps_left(runs, loop.total_steps - steps, loop.env_steps_per_iteration,
-                                            short).chunk(state)
-            new_steps = int(state.env_steps[0])
-            dt = time.perf_counter() - t0
-            first_chunk_s = dt if first_chunk_s is None else first_chunk_s
-            done = new_steps >= loop.total_steps
-            evals, t_eval = None, time.perf_counter()
-            if next_eval is not None and (new_steps >= next_eval or done):
-                evals = jax.device_get(runs.evaluate(state.agent, runs.eval_keys(new_steps)))
-                next_eval = (new_steps // every + 1) * every
-            t_eval, rates = time.perf_counter() - t_eval, []
-            eval_s = t_eval if evals is not None else eval_s  # the latest: the first one's includes its compile
-            out_of_time = limit.reached(runs, loop.total_steps - new_steps, loop.env_steps_per_iteration, short,
-                                        (new_steps - steps) / dt, eval_s)
-            metrics = jax.device_get(metrics)  # once per chunk, then sliced on the host
-            wall = time.perf_counter() - t_start
-            for r, log in enumerate(logs):
-                record = summarize(run_slice(metrics, r, axis=1))
-                record.update(env_steps=new_steps, env_steps_per_s=(new_steps - steps) / dt, wall_s=wall,
-                              total_wall_s=wall_before[r] + wall)
-                if evals is not None:
-                    ev = eval_summary(run_slice(evals, r), loop.eval_episodes)
-                    record.update({f"eval_{k}": v for k, v in ev.items()})
-                    rates.append(round(float(ev["success_rate"]), 2))
-                log.write(record)
-            if evals is not None and bar is None:  # a log line per evaluation where no bar shows the progress
-                print(f"{new_steps} env steps per run, {(new_steps - steps) / dt:,.0f} env steps/s per run, "
-                      f"{wall:.0f}s (this chunk {dt:.1f}s, its eval {t_eval:.1f}s); eval success {rates}", flush=True)
-            if saver and (new_steps >= next_save or done or out_of_time):
-                saver.save(new_steps, state, cfgs[0], runs.agent.policy_params(state.agent),
-                           ckpt.keeps_replay(loop, state.replay, stopping=out_of_time and not done),
-                           extra_meta={"runs": identities})
-                next_save = (new_steps // loop.checkpoint_every + 1) * loop.checkpoint_every
-            if bar is not None:
-                bar.update((new_steps - steps) * len(cfgs))
-                bar.set_postfix({"sps": f"{(new_steps - steps) * len(cfgs) / dt:,.0f}"})
-            if not done and not out_of_time:
-                compile_ahead(runs, state, loop.total_steps - new_steps, loop.env_steps_per_iteration, short,
-                              limit.left(), (new_steps - steps) / dt)
-            steps = new_steps
-            if out_of_time and not done:
-                print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps per run", flush=True)
-                break
+        state, steps = run_chunks(runs, state, loop, report,
+                                  evaluate=lambda s, env_steps: runs.evaluate(s.agent, runs.eval_keys(env_steps)),
+                                  save=save if saver else None, limit=TimeLimit(time_limit_s, t_start, finish_grace_s))
     finally:
-        finish_ahead(short)
         if bar is not None:
             bar.close()
         for log in logs:
             log.close()
         if saver:
             saver.close()
+    if steps < loop.total_steps:
+        print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps per run", flush=True)
     return {"finished": steps >= loop.total_steps, "env_steps": steps, "wall_s": time.perf_counter() - t_start,
             "init_s": t_init, "first_chunk_s": first_chunk_s, "compiles": TRACE_COUNTS["batched_chunk"] - traces0,
             "curves": {n: eval_curve(os.path.join(out_dir, "runs", n)) for n in names}}

@@ -32,7 +32,7 @@ from hidio_jax import parallel
 from hidio_jax.config import ExperimentConfig
 from hidio_jax.evaluate import eval_key, make_evaluator
 from hidio_jax.experiment import build
-from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState, once_options, refuse_scheduler_stream_on_gpu, scan_packed
+from hidio_jax.loop import TRACE_COUNTS, Trainer, TrainState, once_options, scan_packed
 
 VARYING = ("loop.seed", "hidio.option_length", "hidio.feature", "hidio.shortsighted", "hidio.pretrain_steps")
 
@@ -129,7 +129,6 @@ class BatchedRuns:
 
     def _chunk(self, ts: TrainState):
         TRACE_COUNTS["batched_chunk"] += 1
-        refuse_scheduler_stream_on_gpu(self.trainer.agent)
         iteration = jax.vmap(self.trainer.iteration)
         return scan_packed(lambda s, _: iteration(s), ts, None, length=self.trainer.scan_iterations)
 

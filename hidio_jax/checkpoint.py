@@ -17,7 +17,6 @@ from typing import Any
 import jax
 
 from hidio_jax import config as config_lib
-from hidio_jax.replay import is_buffer
 from hidio_jax.run_log import versions
 
 
@@ -48,20 +47,6 @@ def _abstract(tree) -> dict:
     """What to restore into: the template's shapes, dtypes and placement (a sharded state comes back sharded)."""
     return {k: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None))
             for k, x in _flat(tree).items()}
-
-
-def _buffers(fn, replay):
-    return jax.tree_util.tree_map(lambda r: fn(r) if is_buffer(r) else r, replay, is_leaf=is_buffer)
-
-
-def as_fields(replay):
-    """The replay with each buffer's data as its record's fields, one array each: how saves laid it out until the
-    fields were packed (2026-12-23, hidio_jax/replay.py); their meta has no "replay_leaves"."""
-    return _buffers(lambda r: r.replace(data=r.fields), replay)
-
-
-def as_packed(replay):
-    return _buffers(lambda r: r.replace(data=r.layout.pack(r.data)), replay)
 
 
 def checkpoint_dir(run_dir: str) -> str:
@@ -183,8 +168,8 @@ def with_defaults(cfg_dict: dict) -> dict:
     for name, cls in (("sac", config_lib.SACConfig), ("loop", config_lib.LoopConfig),
                       ("hidio", config_lib.HIDIOConfig)):
         if isinstance(out.get(name), dict):
-            out[name] = {**dataclasses.asdict(cls()), **out[name]}
-    if "env" in out:  # the task config: recorded since 2026-12-16, before that the defaults of the day
+            out[name] = {**dataclasses.asdict(cls()), **config_lib.without_removed_options(name, out[name])}
+    if "env" in out:  # the task config: recorded by later saves; for earlier ones the defaults of their day
         out["env_config"] = config_lib.saved_env_config(out)
     return out
 
@@ -250,24 +235,16 @@ def restore(path: str, template, cfg: config_lib.ExperimentConfig, runs: list[di
     body = template.replace(replay=None)
     check_layout(meta, _flat(body))
     items = {"state": ocp.args.StandardRestore(_abstract(body))}
-    legacy = meta["with_replay"] and "replay_leaves" not in meta  # one array per field: saved before 2026-12-23
     if meta["with_replay"]:
-        saved_replay = jax.eval_shape(as_fields, template.replay) if legacy else template.replay
-        if not legacy:
-            check_layout(meta, _flat(template.replay), "replay_leaves", "replay")
-        items["replay"] = ocp.args.StandardRestore(_abstract(saved_replay))
+        check_layout(meta, _flat(template.replay), "replay_leaves", "replay")
+        items["replay"] = ocp.args.StandardRestore(_abstract(template.replay))
     try:
         with ocp.CheckpointManager(meta["dir"]) as mngr:
             out = mngr.restore(meta["step"], args=ocp.args.Composite(**items))
     except Exception as e:
         raise CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} could not be restored "
                               f"({type(e).__name__}: {_clip(str(e))})") from None
-    replay = template.replay
-    if meta["with_replay"]:
-        replay = _unflat(saved_replay, out["replay"])
-        if legacy:  # an older save's fields, packed as this code holds them, where the template's buffers lie
-            replay = jax.tree_util.tree_map(lambda x, t: jax.device_put(x, t.sharding), as_packed(replay),
-                                            template.replay)
+    replay = _unflat(template.replay, out["replay"]) if meta["with_replay"] else template.replay
     return _unflat(body, out["state"]).replace(replay=replay), meta
 
 
@@ -276,14 +253,17 @@ def _clip(text: str, limit: int = 600) -> str:
     return text if len(text) <= limit else text[:limit] + f" ... ({len(text) - limit} more characters)"
 
 
+_OTHER_CODE = "Resume it with the code that wrote it; its policy still evaluates (hidio_jax.eval_checkpoint)"
+
+
 def check_layout(meta: dict, flat_template: dict, key: str = "state_leaves", what: str = "training state") -> None:
     """Refuse, before reading any array, a checkpoint whose training state (or replay) has other leaves than this
-    code's (a save from before a field was added, e.g. a task metric), naming a few of them. Saves since
-    2026-12-21 list their state's leaves, since 2026-12-23 their replay's; for an older one, orbax's own
-    structure check (restore) is what refuses it."""
+    code's (a save from before a field was added, e.g. a task metric), naming a few of them; or one that does not
+    list them (written by older code)."""
     saved = meta.get(key)
     if saved is None:
-        return
+        raise CheckpointError(f"checkpoint {meta['dir']}/{meta['step']} does not list its {what}'s leaves: it was "
+                              f"written by older code. {_OTHER_CODE}")
     missing, extra = sorted(set(flat_template) - set(saved)), sorted(set(saved) - set(flat_template))
     if missing or extra:
         show = lambda keys: ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")  # noqa: E731
@@ -291,7 +271,7 @@ def check_layout(meta: dict, flat_template: dict, key: str = "state_leaves", wha
             f"checkpoint {meta['dir']}/{meta['step']} holds a {what} laid out by other code: "
             + "; ".join(part for part in (missing and f"this code has {show(missing)}, which it lacks",
                                           extra and f"it has {show(extra)}, which this code lacks") if part)
-            + ". Resume it with the code that wrote it; its policy still evaluates (hidio_jax.eval_checkpoint)")
+            + f". {_OTHER_CODE}")
 
 
 def restore_policy(path: str, template, run: int | None = None):

@@ -37,17 +37,6 @@ class SACConfig:
     target_entropy_delta: float = 0.2
     log_std_min: float = -20.0
     log_std_max: float = 2.0
-    # The same update computed in one pass per network (True) or in three (False); see sac.SAC._fused_grads.
-    # Off: slower on both machines measured (2 CPU cores 1.5x; an H200, Pusher batch 2048: SAC 0.90x, HIDIO 0.84x).
-    fused_update: bool = False
-    # Adam over one vector of all a network's params (optax.flatten) rather than leaf by leaf: the same arithmetic
-    # in fewer, larger kernels (scanned update on 2 CPU cores: SAC 315 -> 286 instructions, HIDIO 801 -> 688, but
-    # 5-8% slower there). Off until a GPU measures it.
-    flat_optimizer: bool = False
-    # > 0: the critic's target and gradient on this GPU stream while the actor's runs on the main one (XLA's stream
-    # annotation, hidio_jax/streams.py; the same arithmetic; ignored without a GPU). 0: one stream. Off until a GPU
-    # measures it.
-    critic_stream: int = 0
     # Every network reads the observation as (obs - mean) / std per dim, from running statistics of all collected
     # observations (hidio_jax/normalizer.py; brax's normalize_observations), carried in the policy. HIDIO: the
     # scheduler, the worker and the discriminator alike. Off: the raw observation (the reference's). On for the
@@ -56,8 +45,6 @@ class SACConfig:
 
     def validate(self) -> None:
         _positive(self, "learning_rate", "batch_size", "target_update_period", "target_entropy_delta")
-        if self.critic_stream < 0:
-            raise ValueError(f"sac.critic_stream must be >= 0 (0: the main stream), got {self.critic_stream}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"sac.hidden must be non-empty positive sizes, got {self.hidden}")
         if not 0.0 <= self.gamma <= 1.0:
@@ -166,14 +153,8 @@ class HIDIOConfig:
     # observation statistics, stay fixed and only the scheduler learns. The paper's fractions rho of the budget
     # (1/16, 1/8, 1/4) are rho * loop.total_steps. A value in the run's state: runs differing in it batch together.
     pretrain_steps: int = 0
-    # > 0: the scheduler's whole update on this GPU stream while the worker's and the discriminator's run on the
-    # main one (hidio_jax/streams.py; the same arithmetic). The scheduler's own sac.critic_stream is then 0 (XLA
-    # does not nest them); one device only (its gradient average would sit inside the stream). 0: one stream.
-    scheduler_stream: int = 0
 
     def validate(self) -> None:
-        if self.scheduler_stream < 0:
-            raise ValueError(f"hidio.scheduler_stream must be >= 0 (0: the main stream), got {self.scheduler_stream}")
         if self.option_length < 1:
             raise ValueError(f"hidio.option_length (K) must be >= 1, got {self.option_length}")
         if self.option_dim < 1:
@@ -215,9 +196,6 @@ class ExperimentConfig:
             raise ValueError(f"hidio.pretrain_steps={self.hidio.pretrain_steps} is not below loop.total_steps="
                              f"{self.loop.total_steps}: the scheduler would never train (hidio.uniform_options=true "
                              "trains the worker alone)")
-        if self.algo == "hidio" and self.hidio.scheduler_stream and self.loop.devices > 1:
-            raise ValueError(f"hidio.scheduler_stream={self.hidio.scheduler_stream} needs loop.devices=1 (the "
-                             f"scheduler's gradient average would run inside the stream), got {self.loop.devices}")
 
     @property
     def replay_ratio(self) -> float:
@@ -249,12 +227,27 @@ def env_config(env: str, overrides: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(replace_config(envs_mjx.config_class(env)(), overrides))))
 
 
+# Task fields since taken out of the library (experiment-only; an experiment wraps the env), with the value at which
+# each left the task as it is today. A save holding one at that value ran today's task; at another, a variant that
+# the library no longer builds, which stays in the saved config and is refused as an unknown field.
+REMOVED_TASK_FIELDS: dict[str, Any] = {"timeout_reward": None}  # every task's
+REMOVED_ENV_FIELDS: dict[str, dict[str, Any]] = {
+    "kick_ball": {"observation": "world", "shaping": 0.0, "ball_damping": 0.0, "failure_margin": 0.0,
+                  "num_distractors": 3},
+}
+
+
+def _without_removed(name: str, fields: dict[str, Any]) -> dict[str, Any]:
+    removed = {**REMOVED_TASK_FIELDS, **REMOVED_ENV_FIELDS.get(name, {})}
+    return {k: v for k, v in fields.items() if k not in removed or v != removed[k]}
+
+
 def saved_env_config(d: dict) -> dict[str, Any]:
     """The whole task config that a saved config (`to_dict`'s: config.json, a checkpoint's meta) ran with;
-    fields added to the task since it was saved at their defaults."""
+    fields added to the task since it was saved at their defaults, fields removed since at their no-op left out."""
     name = envs_mjx.canonical_name(d["env"])
     if "env_config" in d:
-        return {**env_config(name, {}), **d["env_config"]}
+        return {**env_config(name, {}), **_without_removed(name, d["env_config"])}
     overrides = {k: v for k, v in d.get("env_overrides") or ()}
     return env_config(name, {**ENV_DEFAULTS_BEFORE_RECORDING.get(name, {}), **overrides})
 
@@ -441,11 +434,29 @@ def from_dict(d: dict) -> ExperimentConfig:
     today = env_config(d["env"], {})
     overrides.update({k: v for k, v in saved_env_config(d).items() if v != today.get(k)})
     return ExperimentConfig(
-        env=d["env"], algo=d["algo"], sac=_section(SACConfig, d["sac"]), loop=_section(LoopConfig, d["loop"]),
-        hidio=_section(HIDIOConfig, d["hidio"]),
+        env=d["env"], algo=d["algo"], sac=_section(SACConfig, d, "sac"), loop=_section(LoopConfig, d, "loop"),
+        hidio=_section(HIDIOConfig, d, "hidio"),
         env_overrides=tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides.items())))
 
 
-def _section(cls, d: dict):
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-    return cls(**kwargs)
+# Options since removed (unused), with the value at which each changed nothing: a save holding one there ran what
+# this code runs; at another value it ran something this code cannot, and is refused.
+REMOVED_OPTIONS: dict[str, dict[str, Any]] = {
+    "sac": {"fused_update": False, "flat_optimizer": False, "critic_stream": 0},
+    "hidio": {"scheduler_stream": 0},
+}
+
+
+def without_removed_options(name: str, section: dict) -> dict:
+    """A saved config section (`sac`, `loop`, `hidio`) less the removed options it holds at their no-op values."""
+    noop = REMOVED_OPTIONS.get(name, {})
+    return {k: v for k, v in section.items() if not (k in noop and v == noop[k])}
+
+
+def _section(cls, d: dict, name: str):
+    saved = without_removed_options(name, d[name])
+    unknown = sorted(set(saved) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise ValueError(f"saved config has {', '.join(f'{name}.{k}={saved[k]!r}' for k in unknown)}, which this "
+                         "code lacks: read it with the code that wrote it")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})

@@ -81,6 +81,14 @@ def binomial_ci(successes: float, n: int, z: float = 1.96) -> tuple[float, float
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def eval_summary(m: dict, n: int) -> dict:
+    """An evaluator's output (on the host) over n episodes as a run's eval_* fields of metrics.jsonl."""
+    lo, hi = binomial_ci(float(m["success"].sum()), n)
+    return {"success_rate": float(m["success_rate"]), "success_ci": [round(lo, 4), round(hi, 4)],
+            "return_mean": float(m["return_mean"]), "return_std": float(m["return_std"]),
+            "episode_length": float(m["episode_length"]), "episodes": n}
+
+
 def make_option_rollout(env: envs_mjx.MjxEnv, agent, num_envs: int, steps: int | None = None,
                         same_start: bool = False):
     """A jitted `rollout(agent_state, options [num_envs, D], key)` that holds each env's option for a whole episode

@@ -4,7 +4,7 @@ One iteration: `rollout_length` vectorised env steps (acting with the current po
 during warm-up), one ring write of the [rollout_length, num_envs] chunk into replay, then
 `updates_per_iteration` SGD steps (computed and discarded until warm-up is over: sac.update_if says why).
 `Trainer.chunk` scans `scan_iterations` iterations in one call and donates the state, so the whole chunk stays on
-device; Python only logs, evaluates and checkpoints between chunks.
+device; the host loop around it (hidio_jax/runner.py) only logs, evaluates and checkpoints between chunks.
 
 An agent provides: init(key), init_carry(num_envs) (its per-env acting state), act(state, carry, obs, key,
 random, deterministic) -> (action, carry), observe(state, carry, obs, action, next_env_state) -> (carry, record),
@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import threading
-import time
 from typing import Any
 
 import flax.struct
@@ -170,7 +168,6 @@ class Trainer:
 
     def _chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
         TRACE_COUNTS["chunk"] += 1
-        refuse_scheduler_stream_on_gpu(self.agent)
         return scan_packed(lambda s, _: self.iteration(s), ts, None, length=self.scan_iterations)
 
     def _sharded_chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
@@ -203,152 +200,6 @@ def init_agent(agent, key: jax.Array):
     if isinstance(key, jax.core.Tracer):
         return agent.init(key)
     return jax.jit(agent.init, compiler_options=once_options())(key)
-
-
-def for_steps_left(runner, steps_left: int, steps_per_iteration: int, cache: dict):
-    """`runner` (a Trainer, or a BatchedRuns over one), or, where fewer iterations are left than its chunk scans,
-    the same with a chunk of just those: a run ends at its total_steps, not up to a chunk past it. The short one
-    is compiled once per length (kept in `cache`), at a run's end, or ahead of it on a thread (compile_ahead); a
-    chunk's iterations draw their keys from the state, so the run is the one that a single chunk length would give."""
-    trainer = getattr(runner, "trainer", runner)
-    left = max(1, -(-steps_left // steps_per_iteration))
-    if left >= trainer.scan_iterations:
-        return runner
-    if left not in cache:
-        cache[left] = _shortened(runner, left)
-    ahead = cache.get(_AHEAD)
-    if ahead is not None and ahead["left"] == left and "thread" in ahead:
-        ahead.pop("thread").join()  # the compile started ahead: wait for the rest of it rather than start another
-        if "compiled" in ahead:
-            object.__setattr__(cache[left], "chunk", _prefer(ahead.pop("compiled"), cache[left].chunk))
-    return cache[left]
-
-
-def _shortened(runner, iterations: int):
-    """`runner` (a Trainer, or a BatchedRuns over one) with a chunk of `iterations`: a program of its own."""
-    trainer = getattr(runner, "trainer", runner)
-    short = dataclasses.replace(trainer, scan_iterations=iterations)
-    return short if runner is trainer else dataclasses.replace(runner, trainer=short)
-
-
-_AHEAD = "ahead"  # for_steps_left's cache: the short chunk being compiled ahead ({"left", "thread", "compiled"})
-
-
-def compile_ahead(runner, state, steps_left: int, steps_per_iteration: int, cache: dict,
-                  seconds_left: float | None = None, steps_per_s: float | None = None) -> bool:
-    """Start compiling, on a thread of its own, the short chunk that a run with `steps_left` env steps to go will
-    end with (for_steps_left), so that its compile overlaps the full chunks before it instead of stalling the
-    run's end: on a GPU 27-31 s of a reproduction group's 7-10 minutes, nearly all of its last chunk. `state`
-    gives the call's shapes and placements. Once per run (per cache); nothing where the run ends on a whole
-    chunk, where the short one is the next call anyway, or on a mesh (its chunk is built at its first call).
-    Where a run's steps per iteration vary (action repeat counts the steps an env really made), the length
-    guessed here may not be the one needed: the run then compiles that one at its end, as without this.
-    With `seconds_left` (to a time limit, its grace included: TimeLimit.left), only where the run would reach its
-    end within it at `steps_per_s`: a command that stops first would compile for a later one, and wait for the
-    compile before it exits.
-    Returns whether a compile started; finish_ahead(cache) waits for it."""
-    trainer = getattr(runner, "trainer", runner)
-    left = -(-steps_left // steps_per_iteration)
-    last = left % trainer.scan_iterations
-    if _AHEAD in cache or last == 0 or left < trainer.scan_iterations or trainer.mesh is not None:
-        return False
-    if seconds_left is not None and not (steps_per_s and steps_left / steps_per_s < seconds_left):
-        return False
-    short = cache[last] = _shortened(runner, last)
-    spec = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), state)
-    ahead = {"left": last}
-
-    def work():
-        try:
-            ahead["compiled"] = short.chunk.lower(spec).compile()
-        except Exception as e:  # noqa: BLE001  the run compiles it at its end instead, as without this
-            ahead["error"] = repr(e)
-
-    ahead["thread"] = threading.Thread(target=work, name=f"compile-last-chunk-{last}", daemon=True)
-    cache[_AHEAD] = ahead
-    ahead["thread"].start()
-    return True
-
-
-def may_finish(runner, steps_left: int, steps_per_iteration: int, cache: dict, seconds_needed: float,
-               seconds_allowed: float) -> bool:
-    """Whether a run that has reached its time limit should rather go on to its end: the rest takes
-    `seconds_needed` (its chunks at the measured rate, and the final evaluation), no more than `seconds_allowed`,
-    and waits on no compile, because it ends on whole chunks or its short chunk has been compiled ahead
-    (compile_ahead, which plans for the limit and its grace; a compile still running would take up to half a
-    minute more, so that run stops, as without a grace)."""
-    if seconds_needed > seconds_allowed:
-        return False
-    trainer = getattr(runner, "trainer", runner)
-    last = -(-steps_left // steps_per_iteration) % trainer.scan_iterations
-    ahead = cache.get(_AHEAD)
-    return last == 0 or (ahead is not None and ahead["left"] == last and "compiled" in ahead)
-
-
-@dataclasses.dataclass
-class TimeLimit:
-    """A command's wall-clock limit for a training loop: `seconds` (None: none) counted from `start` (a
-    time.perf_counter() value), and a grace of `grace_s` past it in which a run that can finish does (may_finish).
-    A stop costs the next command its start, its restore of the replay and its compile (a minute or more on a GPU)
-    and a checkpoint holding the replay; a run that finishes pays neither. On 2026-12-24 a GoalTask group stopped
-    8K env steps short of its 5M, and the machine that held its checkpoints was taken back before the next
-    command came (docs/notebook/readme_history.md)."""
-
-    seconds: float | None
-    start: float
-    grace_s: float = 0.0
-    going_on: bool = False
-
-    def left(self) -> float | None:
-        """Seconds to the end of the grace (what compile_ahead may plan for), None without a limit."""
-        return None if self.seconds is None else self.seconds + self.grace_s - (time.perf_counter() - self.start)
-
-    def reached(self, runner, steps_left: int, steps_per_iteration: int, cache: dict, steps_per_s: float,
-                eval_s: float) -> bool:
-        """Whether the run stops here, after a chunk (and its evaluation) with `steps_left` env steps to go at
-        `steps_per_s`, `eval_s` the time of its latest evaluation (the final one's estimate)."""
-        if self.seconds is None or time.perf_counter() - self.start < self.seconds:
-            return False
-        if steps_left > 0 and steps_per_s > 0 and may_finish(runner, steps_left, steps_per_iteration, cache,
-                                                             steps_left / steps_per_s + eval_s, self.left()):
-            if not self.going_on:
-                print(f"time limit ({self.seconds:.0f}s) reached with {steps_left} env steps to go; going on to the "
-                      f"end, within its {self.grace_s:.0f}s grace", flush=True)
-                self.going_on = True
-            return False
-        return True
-
-
-def finish_ahead(cache: dict) -> None:
-    """Wait for a compile that compile_ahead started and the run did not use (it stopped first, or needed
-    another length): the process must not exit under a thread still inside XLA."""
-    ahead = cache.get(_AHEAD)
-    if ahead is not None and "thread" in ahead:
-        ahead.pop("thread").join()
-
-
-def _prefer(compiled, jitted):
-    """The executable compiled ahead, or, for a call whose arguments it was not compiled for (their placement
-    changed), the jitted function. A compiled executable checks its arguments before it runs (and donates)."""
-
-    def call(state):
-        try:
-            return compiled(state)
-        except (TypeError, ValueError):
-            return jitted(state)
-
-    return call
-
-def refuse_scheduler_stream_on_gpu(agent) -> None:
-    """Raise where the agent puts its scheduler's update on a stream of its own and the chunk is traced for a GPU.
-
-    Seen on one H200, jax 0.11.2, 2026-12-23 (Reacher, 1024 envs): XLA's stream assignment refuses the annotated
-    call inside the chunk's loops ("No ExecutionStreamId found for call-start ... only reachable through embedded
-    calls"). Called by every training chunk (Trainer's, BatchedRuns')."""
-    stream = getattr(agent, "scheduler_stream", 0)
-    if stream and jax.default_backend() == "gpu":
-        raise ValueError(f"hidio.scheduler_stream={stream} does not compile inside the training loop on a GPU "
-                         "(XLA finds no stream for the annotated call in the chunk's loops): set it to 0")
 
 
 _PACKED_SIZE = 64  # scan_packed stacks outputs of at most this many elements (a group's per-run metrics)
@@ -393,25 +244,3 @@ def run_updates(agent, agent_state, replay, key: jax.Array, n: int, presample: b
     k_sample, k_learn = jnp.moveaxis(jax.vmap(jax.random.split)(keys), 1, 0)
     samples = jax.vmap(lambda k: agent.sample(agent_state, replay, k))(k_sample)
     return scan_packed(lambda s, x: agent.learn(s, *x), agent_state, (samples, k_learn))
-
-
-def summarize(metrics: dict) -> dict:
-    """Python-side aggregate of one chunk's stacked per-iteration metrics (floats, JSON-ready): episode means of
-    the finished episodes, per-transition means of the task's terms (task_*, every iteration, warm-up included),
-    and the learners' metrics averaged over the iterations that trained."""
-    m = jax.device_get(metrics)
-    episodes = float(m["episodes"].sum())
-    out = {"episodes": episodes, "env_steps_chunk": float(m["env_steps"].sum())}
-    if episodes > 0:
-        out["train_return"] = float(m["return_sum"].sum() / episodes)
-        out["train_success"] = float(m["success_sum"].sum() / episodes)
-    transitions = float(m["transitions"].sum())
-    trained = m["trained"] > 0
-    for k, v in m.items():
-        if k in ("episodes", "return_sum", "success_sum", "env_steps", "trained", "transitions"):
-            continue
-        if k.startswith(TASK_PREFIX):
-            out[k] = float(v.sum() / transitions)
-        elif trained.any():
-            out[k] = float(v[trained].mean())
-    return out

@@ -5,8 +5,8 @@
     x = normalize(stats, obs)                   # (obs - mean) / std, clipped
 
 Why: a network's first layer sees each dim at its own scale. Reacher's raw observation reaches |x| ~ 60 (its
-rolls wind up), and HIDIO's worker then ignores its option, whose embedding is |u| <= 1 (experiments/
-obs_scale_check.py). brax's SAC has the same switch (`normalize_observations`).
+rolls wind up), and HIDIO's worker then ignores its option, whose embedding is |u| <= 1 (docs/algorithm.md: the
+raw-observation runs discovered no options on Reacher). brax's SAC has the same switch (`normalize_observations`).
 
 The agents keep the raw observation everywhere it is stored (the replay, the option transitions' s_{h,0}) and
 normalise where a network reads it, with the statistics of the moment, so that stale samples are read at today's

@@ -24,7 +24,6 @@ from hidio_jax.networks import (
     target_entropy,
 )
 from hidio_jax.parallel import pmean
-from hidio_jax.streams import on_stream
 
 
 # --- losses ---------------------------------------------------------------------------------------------------
@@ -112,9 +111,6 @@ class SAC:
     log_std_max: float = 2.0
     critic_hidden: tuple[int, ...] | None = None
     make_torso: Any = None
-    fused: bool = False  # one pass per network for all three losses (`_fused_grads`); False: three passes
-    flat_optimizer: bool = False  # Adam on the params flattened into one vector (optax.flatten)
-    critic_stream: int = 0  # > 0: the critic's target and gradient on this GPU stream, beside the actor's (streams.py)
     axis_name: str | None = None  # data parallel: gradients are averaged over this mesh axis (hidio_jax/parallel.py)
 
     @classmethod
@@ -122,8 +118,7 @@ class SAC:
         return cls(action_dim=action_dim, hidden=tuple(cfg.hidden), learning_rate=cfg.learning_rate, tau=cfg.tau,
                    target_update_period=cfg.target_update_period,
                    target_entropy=target_entropy(action_dim, cfg.target_entropy_delta), fixed_alpha=cfg.fixed_alpha,
-                   init_log_alpha=cfg.init_log_alpha, log_std_min=cfg.log_std_min, log_std_max=cfg.log_std_max,
-                   fused=cfg.fused_update, flat_optimizer=cfg.flat_optimizer, critic_stream=cfg.critic_stream, **kw)
+                   init_log_alpha=cfg.init_log_alpha, log_std_min=cfg.log_std_min, log_std_max=cfg.log_std_max, **kw)
 
     @property
     def actor(self) -> nn.Module:
@@ -135,8 +130,7 @@ class SAC:
 
     @property
     def optimizer(self) -> optax.GradientTransformation:
-        adam = optax.adam(self.learning_rate)
-        return optax.flatten(adam) if self.flat_optimizer else adam
+        return optax.adam(self.learning_rate)
 
     def init(self, key: jax.Array, obs_example, action_example: jax.Array) -> SACState:
         ka, kc = jax.random.split(key)
@@ -171,24 +165,20 @@ class SAC:
         full = jax.random.normal(key, (shape[0] * devices, *shape[1:]))
         return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(self.axis_name) * shape[0], shape[0])
 
-    def _separate_grads(self, state: SACState, batch: Batch, k_next, k_pi, alpha):
-        """The textbook order: the target from a pass of the actor and the target critic, then the critic's
-        gradient, then the actor's through a third critic pass (with critic_stream, the critic's side on a stream of
-        its own, beside the actor's)."""
-        def critic_side(state, batch, eps, alpha):  # needs nothing of the actor's side: it may run beside it
-            mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
-            next_a, next_logp = tanh_gaussian_from_noise(mean, log_std, eps)
-            next_q = self.critic.apply(state.target_critic_params, batch.next_obs, next_a)
-            target = soft_td_target(batch.reward, batch.discount, next_q, next_logp, alpha)
+    def _grads(self, state: SACState, batch: Batch, k_next, k_pi, alpha):
+        """The target from a pass of the actor and the target critic, then the critic's gradient, then the actor's
+        through a third critic pass."""
+        mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
+        eps = self.noise(k_next, (batch.reward.shape[0], self.action_dim))
+        next_a, next_logp = tanh_gaussian_from_noise(mean, log_std, eps)
+        next_q = self.critic.apply(state.target_critic_params, batch.next_obs, next_a)
+        target = soft_td_target(batch.reward, batch.discount, next_q, next_logp, alpha)
 
-            def c_loss(p):
-                q = self.critic.apply(p, batch.obs, batch.action)
-                return critic_loss(q, target), q
+        def c_loss(p):
+            q = self.critic.apply(p, batch.obs, batch.action)
+            return critic_loss(q, target), q
 
-            return jax.value_and_grad(c_loss, has_aux=True)(state.critic_params), target
-
-        eps = self.noise(k_next, (batch.reward.shape[0], self.action_dim))  # drawn here: no sampler in the side
-        ((c_val, q), c_grad), target = on_stream(self.critic_stream, critic_side, state, batch, eps, alpha)
+        (c_val, q), c_grad = jax.value_and_grad(c_loss, has_aux=True)(state.critic_params)
 
         def a_loss(p):
             a, logp = self.sample(p, batch.obs, k_pi)
@@ -197,41 +187,12 @@ class SAC:
         (a_val, logp), a_grad = jax.value_and_grad(a_loss, has_aux=True)(state.actor_params)
         return a_grad, c_grad, (c_val, a_val, q, logp, target)
 
-    def _fused_grads(self, state: SACState, batch: Batch, k_next, k_pi, alpha):
-        """The same gradients (and the same noise) as `_separate_grads`, from one actor pass over [obs; next_obs]
-        and one critic pass over three stacked (params, input) pairs: online on (s, a), a stop-gradient copy of the
-        online on (s, pi(s)) and the target on (s', pi(s')). The update is small enough to be bound by the number
-        of sequential kernels on a GPU, not by arithmetic; this trades wasted weight gradients for a third of them."""
-        n = batch.reward.shape[0]
-        sg = jax.lax.stop_gradient
-        cat = lambda a, b: jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y]), a, b)  # noqa: E731
-        stack = lambda *xs: jax.tree_util.tree_map(lambda *x: jnp.stack(x), *xs)  # noqa: E731
-
-        def loss(actor_params, critic_params):
-            mean, log_std = self.actor.apply(actor_params, cat(batch.obs, batch.next_obs))
-            eps = jnp.concatenate([self.noise(k_pi, (n, self.action_dim)), self.noise(k_next, (n, self.action_dim))])
-            a_all, logp_all = tanh_gaussian_from_noise(mean, log_std, eps)
-            a_pi, logp = a_all[:n], logp_all[:n]
-            next_a, next_logp = sg(a_all[n:]), sg(logp_all[n:])
-            params = stack(critic_params, sg(critic_params), state.target_critic_params)
-            q3 = jax.vmap(self.critic.apply)(params, stack(batch.obs, batch.obs, batch.next_obs),
-                                             stack(batch.action, a_pi, next_a))
-            q, q_pi, next_q = q3[0], q3[1], q3[2]
-            target = soft_td_target(batch.reward, batch.discount, next_q, next_logp, alpha)
-            c_val, a_val = critic_loss(q, target), actor_loss(q_pi, logp, alpha)
-            return c_val + a_val, (c_val, a_val, q, logp, target)
-
-        (_, aux), (a_grad, c_grad) = jax.value_and_grad(loss, argnums=(0, 1), has_aux=True)(
-            state.actor_params, state.critic_params)
-        return a_grad, c_grad, aux
-
     def update(self, state: SACState, batch: Batch, key: jax.Array) -> tuple[SACState, dict]:
         """One gradient step of critic, actor and alpha from the same state, then the target update."""
         k_next, k_pi = jax.random.split(key)
         alpha = self.alpha(state)
         opt = self.optimizer
-        grads = self._fused_grads if self.fused else self._separate_grads
-        a_grad, c_grad, (c_val, a_val, q, logp, target) = grads(state, batch, k_next, k_pi, alpha)
+        a_grad, c_grad, (c_val, a_val, q, logp, target) = self._grads(state, batch, k_next, k_pi, alpha)
         a_grad, c_grad = pmean((a_grad, c_grad), self.axis_name)
 
         c_upd, critic_opt = opt.update(c_grad, state.critic_opt, state.critic_params)

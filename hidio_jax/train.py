@@ -27,10 +27,10 @@ import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend
 from hidio_jax import clock, compile_cache, parallel
 from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
-from hidio_jax.evaluate import binomial_ci, eval_key
+from hidio_jax.evaluate import eval_key, eval_summary
 from hidio_jax.experiment import build
-from hidio_jax.loop import TimeLimit, compile_ahead, finish_ahead, for_steps_left, summarize
 from hidio_jax.run_log import RunLog, rewind, versions, write_config
+from hidio_jax.runner import Chunk, TimeLimit, run_chunks, summarize
 
 
 def parse_sets(items: list[str] | None, flag: str) -> dict[str, str]:
@@ -92,7 +92,7 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     command) loses nothing.
     The limit counts from `started` (a time.perf_counter() value; the command line passes its process's start,
     hidio_jax/clock.py), by default from this call. A run at the limit that can end within `finish_grace_s` more
-    goes on to its end instead (hidio_jax/loop.py TimeLimit)."""
+    goes on to its end instead (hidio_jax/runner.py TimeLimit)."""
     limit_from = time.perf_counter() if started is None else started
     from hidio_jax import checkpoint as ckpt
 
@@ -120,10 +120,6 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     wall_before = rewind(run_dir, int(state.env_steps)) if resume else 0.0
     log = RunLog(run_dir, tensorboard=tensorboard, resume_step=int(state.env_steps) if resume else None)
 
-    steps = int(state.env_steps)
-    every = cfg.loop.eval_every
-    next_eval = None if not every else (0 if steps == 0 else (steps // every + 1) * every)
-    next_save = (steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every if saver else None
     cache = getattr(jax.config, "jax_compilation_cache_dir", None)
     # The bar stands at 0 until the first chunk returns: say why, so that a CPU run does not look hung.
     print("the bar moves after the first chunk, which compiles the training step and the evaluation: minutes on a "
@@ -133,61 +129,49 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=cfg.loop.total_steps, initial=steps, unit="step", unit_scale=True, dynamic_ncols=True,
-                   file=sys.stdout)
-    last_eval, t_start, short, eval_s = {}, time.perf_counter(), {}, 0.0
-    limit = TimeLimit(time_limit_s, limit_from, finish_grace_s)
+        bar = tqdm(total=cfg.loop.total_steps, initial=int(state.env_steps), unit="step", unit_scale=True,
+                   dynamic_ncols=True, file=sys.stdout)
+    last_eval, t_start = {}, time.perf_counter()
+
+    def report(c: Chunk) -> None:
+        nonlocal last_eval
+        record = summarize(c.metrics)
+        record.update(env_steps=c.env_steps, iterations=int(c.state.iterations), env_steps_per_s=c.env_steps_per_s,
+                      wall_s=time.perf_counter() - t_start, total_wall_s=wall_before + time.perf_counter() - t_start)
+        if c.evals is not None:
+            last_eval = eval_summary(c.evals, cfg.loop.eval_episodes)
+            record.update({f"eval_{k}": v for k, v in last_eval.items()})
+        log.write(record)
+        if c.evals is not None:  # after the write, so that the curve holds this evaluation
+            log.plot(f"{cfg.algo} on {cfg.env}")
+        if bar is not None:
+            bar.update(c.env_steps - c.steps_before)
+            post = {"sps": f"{c.env_steps_per_s:,.0f}"}
+            if "train_return" in record:
+                post["ret"] = f"{record['train_return']:.2f}"
+            if last_eval:
+                post["eval_succ"] = f"{last_eval['success_rate']:.2f}"
+            bar.set_postfix(post)
+
+    def save(env_steps: int, state, stopping: bool) -> None:
+        saver.save(env_steps, state, cfg, exp.agent.policy_params(state.agent),
+                   ckpt.keeps_replay(cfg.loop, state.replay, stopping=stopping))
+
     try:
-        while steps < cfg.loop.total_steps:
-            t0 = time.perf_counter()
-            trainer = for_steps_left(exp.trainer, cfg.loop.total_steps - steps, cfg.loop.env_steps_per_iteration, short)
-            state, metrics = trainer.chunk(state)
-            record = summarize(metrics)
-            new_steps = int(state.env_steps)
-            dt = time.perf_counter() - t0
-            record.update(env_steps=new_steps, iterations=int(state.iterations),
-                          env_steps_per_s=(new_steps - steps) / dt, wall_s=time.perf_counter() - t_start,
-                          total_wall_s=wall_before + time.perf_counter() - t_start)
-            done = new_steps >= cfg.loop.total_steps
-            if next_eval is not None and (new_steps >= next_eval or done):
-                t_eval = time.perf_counter()
-                last_eval = evaluation(exp, state.agent, eval_key(cfg.loop.seed, new_steps))
-                eval_s = time.perf_counter() - t_eval  # the latest: the first one's includes its compile
-                record.update({f"eval_{k}": v for k, v in last_eval.items()})
-                next_eval = (new_steps // every + 1) * every
-            out_of_time = limit.reached(exp.trainer, cfg.loop.total_steps - new_steps,
-                                        cfg.loop.env_steps_per_iteration, short, record["env_steps_per_s"], eval_s)
-            log.write(record)
-            if "eval_success_rate" in record:  # after the write, so that the curve holds this evaluation
-                log.plot(f"{cfg.algo} on {cfg.env}")
-            if saver and (new_steps >= next_save or done or out_of_time):
-                saver.save(new_steps, state, cfg, exp.agent.policy_params(state.agent),
-                           ckpt.keeps_replay(cfg.loop, state.replay, stopping=out_of_time and not done))
-                next_save = (new_steps // cfg.loop.checkpoint_every + 1) * cfg.loop.checkpoint_every
-            if bar is not None:
-                bar.update(new_steps - steps)
-                post = {"sps": f"{record['env_steps_per_s']:,.0f}"}
-                if "train_return" in record:
-                    post["ret"] = f"{record['train_return']:.2f}"
-                if last_eval:
-                    post["eval_succ"] = f"{last_eval['success_rate']:.2f}"
-                bar.set_postfix(post)
-            steps = new_steps
-            if not done and not out_of_time:
-                compile_ahead(exp.trainer, state, cfg.loop.total_steps - steps, cfg.loop.env_steps_per_iteration,
-                              short, limit.left(), record["env_steps_per_s"])
-            if out_of_time and not done:
-                print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps; "
-                      + (f"continue with --resume {run_dir}" if saver else "no checkpoint (loop.checkpoint_every=0)"),
-                      flush=True)
-                break
+        state, steps = run_chunks(
+            exp.trainer, state, cfg.loop, report,
+            evaluate=lambda s, env_steps: exp.evaluate(s.agent, eval_key(cfg.loop.seed, env_steps)),
+            save=save if saver else None, limit=TimeLimit(time_limit_s, limit_from, finish_grace_s))
     finally:
-        finish_ahead(short)
         if bar is not None:
             bar.close()
         log.close()
         if saver:
             saver.close()
+    if steps < cfg.loop.total_steps:
+        print(f"time limit ({time_limit_s:.0f}s) reached at {steps} env steps; "
+              + (f"continue with --resume {run_dir}" if saver else "no checkpoint (loop.checkpoint_every=0)"),
+              flush=True)
     print(f"done: {steps} env steps in {time.perf_counter() - t_start:.0f}s; eval success "
           f"{last_eval.get('success_rate', float('nan')):.3f} (95% CI {last_eval.get('success_ci')}), "
           f"return {last_eval.get('return_mean', float('nan')):.3f}; run dir {run_dir}", flush=True)
@@ -220,18 +204,6 @@ def resume_config(run_dir: str, args) -> config_lib.ExperimentConfig:
                          + "; ".join(f"{k}={b!r} (the run has {a!r})" for k, a, b in diffs))
     requested.validate()
     return requested
-
-
-def evaluation(exp, agent_state, key) -> dict:
-    return eval_summary(jax.device_get(exp.evaluate(agent_state, key)), exp.config.loop.eval_episodes)
-
-
-def eval_summary(m: dict, n: int) -> dict:
-    """An evaluator's output (on the host) as the eval_* fields of metrics.jsonl."""
-    lo, hi = binomial_ci(float(m["success"].sum()), n)
-    return {"success_rate": float(m["success_rate"]), "success_ci": [round(lo, 4), round(hi, 4)],
-            "return_mean": float(m["return_mean"]), "return_std": float(m["return_std"]),
-            "episode_length": float(m["episode_length"]), "episodes": n}
 
 
 def build_parser() -> argparse.ArgumentParser:

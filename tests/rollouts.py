@@ -4,8 +4,8 @@ since the same task and variant give the same program wherever it is built.
 
 `run(key, actions, scripted)` resets N envs with AutoResetBatchEnv and steps them T times; at each step the
 action is the scripted controller's where `scripted` is set for that env, else actions[t]. It returns the
-per-step arrays the tests inspect. Variants: the task's `fixed_solver_loop` (None: its default), the wrapper's
-`reset_every_step`.
+per-step arrays the tests inspect. Variants: the task's `fixed_solver_loop` and `integrator` (None: its default),
+the wrapper's `reset_every_step`.
 """
 
 from __future__ import annotations
@@ -27,9 +27,11 @@ def steps_for(env) -> int:
 
 
 @functools.cache
-def compiled(name: str, fixed_solver_loop: bool | None = None, reset_every_step: bool = False):
+def compiled(name: str, fixed_solver_loop: bool | None = None, reset_every_step: bool = False,
+             integrator: str | None = None):
     # None: the task's default (the arms run the solver loop as a scan, the diff-drive tasks MJX's own loop)
-    env = envs_mjx.make(name) if fixed_solver_loop is None else envs_mjx.make(name, fixed_solver_loop=fixed_solver_loop)
+    overrides = {"fixed_solver_loop": fixed_solver_loop, "integrator": integrator}
+    env = envs_mjx.make(name, **{k: v for k, v in overrides.items() if v is not None})
     batch = envs_mjx.AutoResetBatchEnv(env, N_ENVS, reset_every_step=reset_every_step)
     policy = POLICIES[name]
 
@@ -61,8 +63,10 @@ def compiled(name: str, fixed_solver_loop: bool | None = None, reset_every_step:
     return env, batch, jax.jit(run)
 
 
-def rollout(name: str, key, actions=None, scripted=False, fixed_solver_loop=None, reset_every_step=False):
-    env, _, run = compiled(name, fixed_solver_loop=fixed_solver_loop, reset_every_step=reset_every_step)
+def rollout(name: str, key, actions=None, scripted=False, fixed_solver_loop=None, reset_every_step=False,
+            integrator=None):
+    env, _, run = compiled(name, fixed_solver_loop=fixed_solver_loop, reset_every_step=reset_every_step,
+                           integrator=integrator)
     t = steps_for(env)
     if actions is None:
         actions = jnp.zeros((t, N_ENVS, env.action_size), jnp.float32)

@@ -96,14 +96,14 @@ def test_set_rows_stay_apart_from_the_default_and_from_env_set_rows():
     assert loop.variant_key("reacher", {}, {}) == "reacher"
     rows = {"reacher[fixed_solver_loop=True]/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 580.0},
             f"{key}/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 420.0},
-            "reacher{sac.flat_optimizer=true}/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 470.0},
-            "reacher{sac.flat_optimizer=true}/1024envs/batch1024/brax_sac/ratio1": {"env_steps_per_s": 410.0}}
+            "reacher{loop.presample=false}/1024envs/batch1024/sac/ratio1": {"env_steps_per_s": 470.0},
+            "reacher{loop.presample=false}/1024envs/batch1024/brax_sac/ratio1": {"env_steps_per_s": 410.0}}
     h = loop.headline({"card": "X", "date": "d", "jax": "j", "rows": rows})["rows"]
     assert len(h) == 3 and all(r["task"] == "reacher" for r in h)
     by = {(r.get("env_overrides"), r.get("overrides")): r for r in h}
     assert by[("fixed_solver_loop=True", None)]["sac_env_steps_per_s"] == 580.0
     assert by[("fixed_solver_loop=True", "loop.reset_every_step=true")]["sac_env_steps_per_s"] == 420.0
-    assert by[(None, "sac.flat_optimizer=true")]["sac_over_brax"] == pytest.approx(470.0 / 410.0)
+    assert by[(None, "loop.presample=false")]["sac_over_brax"] == pytest.approx(470.0 / 410.0)
 
 
 def test_a_headline_row_names_the_code_of_each_row_it_combines():
@@ -135,8 +135,8 @@ def test_rows_at_another_replay_size_stay_apart_and_name_it():
 
 
 def test_kernels_of_the_scanned_update_count_the_bodies_of_its_calls():
-    """experiments/bench/learner.py's count: fusions one each, a call or an async call (a part on a stream of its
-    own) by its body's instructions, bookkeeping (tuples, parameters, async-done) not at all, conditionals apart."""
+    """experiments/bench/learner.py's count: fusions one each, a call or an async call by its body's instructions,
+    bookkeeping (tuples, parameters, async-done) not at all, conditionals apart."""
     from experiments.bench.learner import body_kernels
 
     hlo = """

@@ -253,35 +253,17 @@ def test_a_state_laid_out_by_other_code_is_refused_naming_its_leaves(runs, monke
     with pytest.raises(ckpt.CheckpointError, match=lacks):
         ckpt.restore(str(full), older, cfg)
     assert sorted(os.listdir(full / "checkpoints")) == before
-    # A save from before the leaves were listed: orbax's structure check refuses it, its message cut short.
     read = ckpt.read_meta
-    monkeypatch.setattr(ckpt, "read_meta", lambda path: {k: v for k, v in read(path).items() if k != "state_leaves"})
+    for key, what in (("state_leaves", "training state"), ("replay_leaves", "replay")):
+        monkeypatch.setattr(ckpt, "read_meta", lambda path, key=key: {k: v for k, v in read(path).items() if k != key})
+        with pytest.raises(ckpt.CheckpointError, match=f"does not list its {what}'s leaves: it was written by older"):
+            ckpt.restore(str(full), template, cfg)
+    # Behind the check, orbax's own structure check refuses what gets past it, its message cut short.
+    monkeypatch.setattr(ckpt, "read_meta", read)
+    monkeypatch.setattr(ckpt, "check_layout", lambda *a, **k: None)
     with pytest.raises(ckpt.CheckpointError, match=r"(?s)could not be restored \(ValueError: .*ball_out") as e:
         ckpt.restore(str(full), newer, cfg)
     assert len(str(e.value)) < 1000
-
-
-def test_a_replay_saved_one_array_per_field_is_read_and_packed(runs, tmp_path):
-    """Saves until 2026-12-23 held the replay one array per field, their meta without "replay_leaves": such a
-    checkpoint restores to the state the packed save of the same step does, bit for bit, and resumes."""
-    full, _ = runs
-    _template.run = full
-    _, template, cfg = _template()
-    state, meta = ckpt.restore(str(full), template, cfg)
-    assert meta["with_replay"] and meta["replay_leaves"] == sorted(ckpt._flat(state.replay))
-    ocp = ckpt._ocp()
-    old_meta = {k: v for k, v in meta.items() if k not in ("replay_leaves", "step", "dir")}
-    with ocp.CheckpointManager(str(tmp_path / "checkpoints"), options=ocp.CheckpointManagerOptions(create=True)) as m:
-        m.save(meta["step"], args=ocp.args.Composite(
-            state=ocp.args.StandardSave(ckpt._flat(state.replace(replay=None))),
-            replay=ocp.args.StandardSave(ckpt._flat(ckpt.as_fields(state.replay))),
-            meta=ocp.args.JsonSave(old_meta)))
-    assert any("['obs']" in k for k in ckpt._flat(ckpt.as_fields(state.replay)))  # the old layout's keys
-    back, _ = ckpt.restore(str(tmp_path), template, cfg)
-    la, lb = jax.tree_util.tree_leaves(state), jax.tree_util.tree_leaves(back)
-    assert jax.tree_util.tree_structure(state) == jax.tree_util.tree_structure(back) and len(la) == len(lb)
-    for x, y in zip(la, lb, strict=True):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 def test_resume_refuses_conflicting_flags_and_an_existing_run_dir(runs, capsys):
@@ -312,6 +294,16 @@ def test_a_saved_config_without_a_newer_field_compares_at_its_default():
     assert ckpt.config_differences(off.to_dict(), on.to_dict()) == []
     old["loop"]["no_such_field"] = 1  # a field this code does not know still shows
     assert ckpt.config_differences(old, cfg.to_dict()) == [("loop.no_such_field", 1, None)]
+    with pytest.raises(ValueError, match=r"saved config has loop.no_such_field=1, which this code lacks"):
+        config_lib.from_dict(old)
+    # an option since removed, saved at the value that changed nothing, is what this code runs; at another, not
+    del old["loop"]["no_such_field"]
+    old["sac"]["fused_update"] = False
+    assert config_lib.from_dict(old) == config_lib.from_dict({**old, "sac": cfg.to_dict()["sac"]})
+    assert ckpt.config_differences(old, cfg.to_dict()) == []
+    old["sac"]["fused_update"] = True
+    with pytest.raises(ValueError, match=r"saved config has sac.fused_update=True, which this code lacks"):
+        config_lib.from_dict(old)
 
 
 def test_the_solver_loop_as_a_scan_does_not_hold_a_resume_to_another_config():
@@ -350,3 +342,16 @@ def test_a_run_records_its_task_config_and_an_older_save_keeps_the_physics_of_it
     arm = config_lib.experiment_config("pusher", "sac")
     old_arm = {k: v for k, v in json.loads(json.dumps(arm.to_dict())).items() if k != "env_config"}
     assert config_lib.from_dict(old_arm) == arm and ckpt.config_differences(old_arm, arm.to_dict()) == []
+
+
+def test_a_save_with_a_task_field_since_removed_loads_at_its_no_op_and_is_refused_at_another():
+    """KickBall's experiment-only fields and the time limit as a failure left the library; a save that holds them
+    at the values that left the task unchanged is today's config, one that ran a variant is another config."""
+    cfg = config_lib.experiment_config("kick_ball", "sac")
+    saved = json.loads(json.dumps(cfg.to_dict()))
+    saved["env_config"].update(observation="world", shaping=0.0, ball_damping=0.0, failure_margin=0.0,
+                               num_distractors=3, timeout_reward=None)
+    assert config_lib.from_dict(saved) == cfg and ckpt.config_differences(saved, cfg.to_dict()) == []
+    saved["env_config"]["shaping"] = 1.0
+    assert ckpt.config_differences(saved, cfg.to_dict()) == [("env_config.shaping", 1.0, None)]
+    assert dict(config_lib.from_dict(saved).env_overrides) == {"shaping": 1.0}  # which no env accepts

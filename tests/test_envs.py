@@ -1,8 +1,6 @@
 """The four MJX tasks through the batch wrapper: shapes, determinism, resets, success, robustness; the solver loop as
 a scan and the reset drawn on every step change neither the physics nor the episodes."""
 
-import types
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -118,9 +116,6 @@ class _Counter(Env):
     """A task with no physics, for the wrapper's own bookkeeping: obs counts the steps, every step pays 0.5, and
     an action > 0 ends the episode (a termination)."""
 
-    def __init__(self, timeout_reward):
-        self.config = types.SimpleNamespace(episode_length=3, timeout_reward=timeout_reward)
-
     def reset(self, rng):
         return State(None, jnp.zeros(1), jnp.float32(0), jnp.float32(0), {"success": jnp.float32(0)}, {})
 
@@ -131,9 +126,8 @@ class _Counter(Env):
     observation_size, action_size, backend, episode_length = 1, 1, "none", 3
 
 
-@pytest.mark.parametrize("timeout_reward", [None, -1.0])
-def test_the_time_limit_truncates_or_with_timeout_reward_fails(timeout_reward):
-    batch = envs_mjx.AutoResetBatchEnv(_Counter(timeout_reward), 2)
+def test_the_time_limit_truncates():
+    batch = envs_mjx.AutoResetBatchEnv(_Counter(), 2)
     s = batch.reset(jax.random.PRNGKey(0))
     for t in range(3):  # env 0 runs into the time limit; env 1 ends itself on the limit's step
         s = batch.step(s, jnp.array([[0.0], [1.0 if t == 2 else 0.0]]))
@@ -141,22 +135,11 @@ def test_the_time_limit_truncates_or_with_timeout_reward_fails(timeout_reward):
     np.testing.assert_array_equal(s.done, [1, 1])
     np.testing.assert_array_equal(s.info["final_obs"], [[3], [3]])
     np.testing.assert_array_equal(s.obs, [[0], [0]])  # both reset
-    np.testing.assert_array_equal(term[1], 1)  # the task's own end is a termination either way, unpenalised
-    if timeout_reward is None:
-        np.testing.assert_array_equal([term[0], trunc[0]], [0, 1])
-        np.testing.assert_allclose(s.reward, [0.5, 0.5])
-    else:
-        np.testing.assert_array_equal([term[0], trunc[0]], [1, 0])
-        np.testing.assert_allclose(s.reward, [0.5 + timeout_reward, 0.5])
-    np.testing.assert_allclose(s.info["final_return"], [1.5 + (timeout_reward or 0.0), 1.5])
+    np.testing.assert_array_equal(term[1], 1)  # the task's own end is a termination, unpenalised
+    np.testing.assert_array_equal([term[0], trunc[0]], [0, 1])
+    np.testing.assert_allclose(s.reward, [0.5, 0.5])
+    np.testing.assert_allclose(s.info["final_return"], [1.5, 1.5])
     np.testing.assert_array_equal(trunc[1], 0)
-
-
-def test_timeout_reward_is_a_task_field():
-    assert envs_mjx.make("kick_ball").config.timeout_reward is None  # docs/tasks.md: the time limit truncates
-    assert envs_mjx.make("kick_ball", timeout_reward=-1.0).config.timeout_reward == -1.0
-    with pytest.raises(ValueError, match="timeout_reward"):
-        envs_mjx.make("goal_task", timeout_reward=float("nan"))
 
 
 @pytest.mark.parametrize("name", list(SIZES))
@@ -388,22 +371,15 @@ def _ball_after_one_second(model, speed_x: float, spin_y: float) -> np.ndarray:
     return d.qvel.copy()
 
 
-def test_ball_damping_stops_a_rolling_ball_and_none_lets_it_roll_on():
+def test_a_rolling_ball_rolls_on():
     """A ball rolling at 2 m/s, far from everything, for 1 s of the task's physics (C MuJoCo on the model the env
-    runs, no jit): the default keeps its speed (sliding friction only), KickBall's ball_damping=0.35 N s/m slows it
-    as m_eff dv/dt = -b v with m_eff = m + I / r^2 = 0.35 kg (the SDF's inertia), to 2 / e."""
+    runs, no jit) keeps its speed: the original's floor contact has sliding friction only, and nothing drags it."""
     from envs_mjx.kick_ball import BALL_RADIUS
 
-    speeds = {}
-    for b in (0.0, 0.35):
-        env = envs_mjx.make("kick_ball", ball_damping=b)
-        assert np.allclose(np.asarray(env.mjx_model.dof_damping)[3:5], b)  # the MJX model the env steps
-        qvel = _ball_after_one_second(env.mj_model, 2.0, 2.0 / BALL_RADIUS)  # and the spin that rolls it along x
-        speeds[b] = float(np.linalg.norm(qvel[3:5]))
-    assert abs(speeds[0.0] - 2.0) < 0.02, speeds
-    assert abs(speeds[0.35] - 2.0 / np.e) < 0.05, speeds
-    with pytest.raises(ValueError, match=r"ball_damping must be a finite drag >= 0 .* got -1"):
-        envs_mjx.make("kick_ball", ball_damping=-1.0)
+    env = envs_mjx.make("kick_ball")
+    assert np.all(np.asarray(env.mjx_model.dof_damping)[3:9] == 0)  # the MJX model the env steps
+    qvel = _ball_after_one_second(env.mj_model, 2.0, 2.0 / BALL_RADIUS)  # and the spin that rolls it along x
+    assert abs(float(np.linalg.norm(qvel[3:5])) - 2.0) < 0.02, qvel
 
 
 def test_ball_inertia_sets_the_speed_a_kicked_ball_rolls_on_at():
@@ -437,18 +413,21 @@ def test_the_fixed_loop_gives_mjx_own_physics(name):
     # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do;
     # its default is MJX's own loop. The arms' default is the scan (envs_mjx/arm.py), so that their every other
     # test steps it; the puck's contacts give Pusher's solver work. Each task's default is test_envs' rollout,
-    # compiled once for both modules (tests/rollouts.py); the other loop is compiled here.
+    # compiled once (tests/rollouts.py); the other loop is compiled here. Reacher's pair runs under Euler: the scan
+    # replaces the solver's loop whatever the integrator (envs_mjx/fixed_solver.py has no integrator in it), and
+    # MJX's own loop inside RK4's four stages took over 3 minutes to compile on 2 cores, Euler's pair under one.
     env = envs_mjx.make(name)
     assert env.config.fixed_solver_loop is (name != "goal_task")
     actions = jax.random.uniform(jax.random.PRNGKey(8), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
                                  maxval=1.0)
-    fixed_run = rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=True)[2]
-    own_run = rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=False)[2]
+    integrator = "euler" if name == "reacher" else None
+    fixed_run = rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=True, integrator=integrator)[2]
+    own_run = rollout(name, jax.random.PRNGKey(7), actions, fixed_solver_loop=False, integrator=integrator)[2]
     fixed, own = np.asarray(fixed_run["qpos"]), np.asarray(own_run["qpos"])
     assert np.all(np.isfinite(fixed))
     assert np.abs(fixed[-1] - fixed[0]).max() > 0.05  # it moved
-    # Bit for bit at XLA's default optimisation (two episodes of 16 envs, 201 steps; 2026-12-23). The suite
-    # compiles at LLVM -O0 (tests/conftest.py), where the two programs may round differently (Reacher since
+    # Bit for bit at XLA's default optimisation (two episodes of 16 envs, 201 steps). At LLVM -O0 the two programs
+    # may round differently (Reacher since
     # positions-only resets: 1.5e-8 on the first step) and the arm's chaos grows that over an episode (3e-3 by
     # step 37, at a joint limit). So: the physics over the first 25 steps, and the fresh state of every reset.
     np.testing.assert_allclose(fixed[:25], own[:25], rtol=0, atol=1e-5)
@@ -459,16 +438,18 @@ def test_the_fixed_loop_gives_mjx_own_physics(name):
 
 
 def test_resetting_every_step_draws_the_same_episodes():
-    # Two episodes of every env: the default (test_envs' rollout, compiled once for both modules) against the
-    # reset drawn on every step. The same ends and the same fresh states. Within an episode: bit for bit at XLA's
-    # default optimisation since resets compute positions only (2026-12-23; 1e-4 by step 77 before); at the
-    # suite's LLVM -O0 (tests/conftest.py) the two programs round apart, the velocities by 1.5e-5 by step 10 and
-    # the positions by 7e-7, so the episode's first steps are compared on the positions.
+    # Two episodes of every env: the reset only where an episode ended against the reset drawn on every step. The
+    # same ends and the same fresh states. Within an episode: bit for bit at XLA's default optimisation, since
+    # resets compute positions only; at LLVM -O0 the two programs round apart (the velocities by 1.5e-5 by step
+    # 10, the positions by 7e-7), so the episode's first steps are compared on the positions.
+    # Under Euler, as the fixed-loop test's Reacher pair (which compiles the first of these two): the reset's
+    # selection is the wrapper's, not the integrator's, and RK4 would compile both again.
     env = envs_mjx.make("reacher")
     actions = jax.random.uniform(jax.random.PRNGKey(1), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
                                  maxval=1.0)
-    skip = rollout("reacher", jax.random.PRNGKey(2), actions)[2]
-    every = rollout("reacher", jax.random.PRNGKey(2), actions, reset_every_step=True)[2]
+    skip = rollout("reacher", jax.random.PRNGKey(2), actions, fixed_solver_loop=True, integrator="euler")[2]
+    every = rollout("reacher", jax.random.PRNGKey(2), actions, fixed_solver_loop=True, integrator="euler",
+                    reset_every_step=True)[2]
     done = np.asarray(skip["done"]) > 0
     assert done.sum() == 2 * N_ENVS  # two resets of each env: the selection is exercised
     np.testing.assert_array_equal(np.asarray(every["done"]) > 0, done)

@@ -1,4 +1,4 @@
-"""scripts/gpu_queue.sh: the GPU queue's groups run in order within one command's budget, a finished group is
+"""scripts/gpu/gpu_queue.sh: the GPU queue's groups run in order within one command's budget, a finished group is
 skipped, an unfinished one stops the queue (and resumes in the next command), bad items are refused. The
 reproduction is a stub here (its own behaviour is tests/test_reproduce.py's); gpu_session.sh is the real one."""
 
@@ -43,7 +43,7 @@ def queue(tmp_path):
         out.mkdir()
         full = {**os.environ, "OUT": str(out), "PY": str(stub), "FAKE_CALLS": str(calls), "QUEUE": items,
                 "BUDGET_S": "400", "MARGIN_S": "40", "FAKE_CUT": "", "FAKE_FAIL": "", **env}
-        p = subprocess.run(["bash", "scripts/gpu_queue.sh"], cwd=tmp_path, env=full, capture_output=True,
+        p = subprocess.run(["bash", "scripts/gpu/gpu_queue.sh"], cwd=tmp_path, env=full, capture_output=True,
                            text=True, timeout=120)
         made = calls.read_text().split("\n")[:-1] if calls.exists() else []
         calls.unlink(missing_ok=True)

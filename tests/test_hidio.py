@@ -2,7 +2,6 @@
 training time, across episode starts, terminations inside an option and K = 1), R_h and gamma^K, the hard/soft
 bootstrap masks, and intrinsic-reward relabelling."""
 
-import dataclasses
 
 import chex
 import jax
@@ -229,39 +228,6 @@ def test_presampled_updates_are_the_same_updates():
     assert float(jnp.max(jnp.abs(one_by_one[1]["worker_critic_loss"]))) > 0
 
 
-def test_scheduler_on_its_own_stream_is_the_same_update():
-    """hidio.scheduler_stream runs the scheduler's update in a stream-annotated call (beside the worker's on a GPU),
-    its own critic on the main stream (XLA does not nest streams): the same steps as on one stream."""
-    from hidio_jax.loop import run_updates
-
-    agent = _agent(K=3)
-    state, _, records = _simulate(agent)
-    replay = agent.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], records), T), records)
-    streamed = dataclasses.replace(agent, scheduler_stream=2,
-                                   scheduler=dataclasses.replace(agent.scheduler, critic_stream=0))
-    run = jax.jit(run_updates, static_argnums=(0, 4, 5))
-    text = run.lower(streamed, state, replay, jax.random.PRNGKey(3), 2, True).as_text()
-    assert '_xla_stream_annotation = "2"' in text
-    one = run(agent, state, replay, jax.random.PRNGKey(3), 2, True)
-    two = run(streamed, state, replay, jax.random.PRNGKey(3), 2, True)
-    # The stream's call is a fusion barrier, so XLA rounds the two programs' sums in different orders: on these
-    # synthetic batches (gradients near 1e5) the two agree to a few 1e-6, relative, after two Adam steps (7e-6
-    # since the loop's scans stack their metrics, 2026-12-23). A skipped or differently keyed update is off by O(1).
-    chex.assert_trees_all_close(two, one, rtol=2e-5, atol=1e-6)
-    assert float(jnp.max(jnp.abs(one[1]["scheduler_critic_loss"]))) > 0
-
-
-def test_scheduler_stream_settings_are_checked():
-    cfg = config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": 1, "sac.critic_stream": 3})
-    agent = HIDIOAgent.from_config(cfg, 4, 2)
-    assert agent.scheduler_stream == 1 and agent.scheduler.critic_stream == 0 and agent.worker.critic_stream == 3
-    with pytest.raises(ValueError, match="hidio.scheduler_stream must be >= 0"):
-        config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": -1}).validate()
-    with pytest.raises(ValueError, match="hidio.scheduler_stream=1 needs loop.devices=1"):
-        config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": 1, "loop.devices": 2,
-                                                          "loop.num_envs": 8}).validate()
-
-
 def _pretraining_agent(until, **overrides):
     cfg = config_lib.experiment_config("pusher", "hidio", {
         "hidio.option_length": 3, "hidio.option_dim": 2, "sac.hidden": (8,), "hidio.worker_hidden": (8,),
@@ -332,17 +298,3 @@ def test_pretrain_steps_are_checked():
     # Without pre-training the state has no clock (that a clock at 0 is joint training: tests/test_sweep.py).
     assert HIDIOAgent.from_config(config_lib.experiment_config("reacher", "hidio"), 4, 2).init(
         jax.random.PRNGKey(0)).pretrain is None
-
-
-def test_scheduler_stream_in_the_training_loop_is_refused_on_a_gpu(monkeypatch):
-    """XLA does not compile the stream-annotated scheduler update inside the chunk's loops on a GPU: the trace
-    says so and names the setting, rather than XLA's stream-assignment error after minutes of compiling."""
-    import hidio_jax.loop as loop_lib
-    from hidio_jax.experiment import build
-
-    cfg = config_lib.experiment_config("reacher", "hidio", {"hidio.scheduler_stream": 1, "loop.num_envs": 2,
-                                                           "loop.iterations_per_call": 1})
-    trainer = build(cfg).trainer
-    monkeypatch.setattr(loop_lib.jax, "default_backend", lambda: "gpu")
-    with pytest.raises(ValueError, match="hidio.scheduler_stream=1 does not compile inside the training loop"):
-        trainer._chunk(None)  # refused before the state is read: the first thing the chunk's trace does

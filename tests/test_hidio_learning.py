@@ -29,7 +29,8 @@ def trained(tmp_path_factory):
         "sac.batch_size": 128, "sac.hidden": (64, 64), "sac.learning_rate": 1e-3, "sac.tau": 0.005,
         "hidio.option_dim": D, "hidio.worker_hidden": (64, 64), "hidio.worker_embed": 64,
         "hidio.discriminator_hidden": (32, 32), "hidio.uniform_options": True, "hidio.feature": "state_action",
-    }, env_overrides={"episode_length": 48})
+    }, env_overrides={"episode_length": 48, "integrator": "euler"})  # HIDIO's learning, not the arm's RK4: Euler
+    # compiles Reacher's programs 2.5x faster (2 CPU cores)
     exp = build(cfg)
     state = exp.trainer.init(jax.random.PRNGKey(0))
     losses = []

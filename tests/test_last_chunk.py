@@ -1,4 +1,4 @@
-"""A run's short last chunk (hidio_jax/loop.py for_steps_left), compiled ahead on a thread (compile_ahead) while the
+"""A run's short last chunk (hidio_jax/runner.py for_steps_left), compiled ahead on a thread (compile_ahead) while the
 full chunks run: the run it gives is the run compiled at its end, and the call at the end traces nothing. And the
 time limit's grace (TimeLimit): a run that can end within it does, instead of leaving a few chunks to a resume."""
 
@@ -13,7 +13,8 @@ import pytest
 
 from hidio_jax import config as config_lib
 from hidio_jax.experiment import build
-from hidio_jax.loop import TRACE_COUNTS, TimeLimit, compile_ahead, finish_ahead, for_steps_left, may_finish
+from hidio_jax.loop import TRACE_COUNTS
+from hidio_jax.runner import TimeLimit, compile_ahead, finish_ahead, for_steps_left, may_finish
 
 # 4 envs x 2 steps per iteration, 3 iterations per chunk: 56 env steps are 7 iterations, two chunks and one of 1.
 TINY = {"loop.num_envs": 4, "loop.rollout_length": 2, "loop.updates_per_iteration": 1, "loop.warmup_steps": 8,

@@ -21,6 +21,11 @@ SMALL = ["--set", "loop.num_envs=4", "--set", "loop.rollout_length=10", "--set",
          "--set", "loop.checkpoint_replay_max_mb=0"]
 
 
+# The driver's machinery, not a paper task's physics: point_mass (envs_mjx.DEV_NAMES) compiles its programs in a
+# fraction of Reacher's time; it has no paper budget (--steps is given) and no target.
+TASK = "point_mass"
+
+
 def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     out, res = str(tmp_path / "repro"), str(tmp_path / "results")
     args = ["--methods", "sac", "--seeds", "2", "--steps", "1200", "--out", out, "--results", res, *SMALL]
@@ -32,10 +37,10 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
         f.write(json.dumps(stale) + "\n")
     # One chunk (400 steps), then it stops: 1 s is less than the first chunk's compile, and more than the driver
     # takes before it starts the group (1 ms could run out there on 2 busy cores, and nothing would train).
-    assert driver.main("reacher", [*args, "--time-limit", "1"]) == 0
+    assert driver.main(TASK, [*args, "--time-limit", "1"]) == 0
     printed = capsys.readouterr().out
     assert "unfinished (run again to resume): sac_s0, sac_s1" in printed
-    # Its last line, after every checkpoint closed: what scripts/gpu_session.sh tells an exit-time abort by.
+    # Its last line, after every checkpoint closed: what scripts/gpu/gpu_session.sh tells an exit-time abort by.
     assert printed.rstrip().splitlines()[-1] == driver.DONE_LINE
     assert [json.loads(line) for line in open(os.path.join(runs[0], "metrics_superseded.jsonl"))] == [stale]
     assert driver.read_metrics(runs[0])[0]["total_wall_s"] < 5000.0  # counted from 0, not from the stale record
@@ -51,7 +56,7 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
         with open(os.path.join(r, "metrics.jsonl"), "a") as f:
             f.write(json.dumps(killed) + "\n")
 
-    assert driver.main("reacher", args) == 0
+    assert driver.main(TASK, args) == 0
     printed = capsys.readouterr().out
     assert "resumed 2 runs from" in printed and "replay was not saved" not in printed
     assert not read_meta(os.path.join(out, "sac"))["with_replay"]  # the end's checkpoint: no stop, no replay
@@ -64,17 +69,17 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
         assert aside == ([stale] if r == runs[0] else []) + [killed]
     assert rows[0][-1]["train_return"] != rows[1][-1]["train_return"]  # two seeds, not one run twice
     table = json.load(open(os.path.join(res, "reproduction.json")))
-    r = table["reacher"]["sac"]
+    r = table[TASK]["sac"]
     finals = [m[-1]["eval_success_rate"] for m in rows]
     assert r["seeds"] == 2 and r["env_steps"] == 1200 and r["success_mean"] == pytest.approx(sum(finals) / 2)
-    assert r["target"] == driver.TARGET["reacher"] and r["card"] == "cpu"  # the device config.json recorded
+    assert r["target"] is None and r["card"] == "cpu"  # no paper target for it; the device config.json recorded
     assert json.load(open(os.path.join(runs[0], "config.json")))["device"] == "cpu"
-    assert "| reacher | sac |" in open(os.path.join(res, "REPRODUCTION.md")).read()
+    assert f"| {TASK} | sac |" in open(os.path.join(res, "REPRODUCTION.md")).read()
     assert os.path.isfile(os.path.join(out, "curves.png"))
 
     # Its checkpoint holds both runs: other runs are refused; one run's policy is taken out by its index and
     # evaluates as that run did at the end (the same eval key: the training's final evaluation).
-    assert driver.main("reacher", [*args[:3], "1", "--steps", "1600", *args[6:]]) == 2
+    assert driver.main(TASK, [*args[:3], "1", "--steps", "1600", *args[6:]]) == 2
     refused = capsys.readouterr()
     assert "holds 2 batched run(s), not the 1 asked for" in refused.err and driver.DONE_LINE not in refused.out
     group = os.path.join(out, "sac")
@@ -135,7 +140,7 @@ def test_the_time_limit_counts_from_the_commands_start(tmp_path, monkeypatch):
     # Spent before the driver started: nothing trains, the runs are reported unfinished.
     assert driver.train_all("reacher", ["sac"], [0], out, 1200, {}, 100.0, started=now - 200.0) == ["sac_s0"]
     assert len(limits) == 1
-    # The command line's grace reaches the group (scripts/gpu_session.sh passes GRACE_S).
+    # The command line's grace reaches the group (scripts/gpu/gpu_session.sh passes GRACE_S).
     graces = []
     monkeypatch.setattr(experiments.sweep, "train_batched",
                         lambda cfgs, names, out_dir, **kw: graces.append(kw["finish_grace_s"]) or {"finished": False})
@@ -150,6 +155,9 @@ def test_bad_input_is_refused_before_training(tmp_path, capsys):
         with pytest.raises(SystemExit):
             driver.main("pusher", [*bad, "--out", str(tmp_path)])
         assert msg in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a task the paper has no budget for needs one
+        driver.main("point_mass", ["--methods", "sac", "--out", str(tmp_path)])
+    assert "the paper has no budget for 'point_mass': give --steps" in capsys.readouterr().err
     assert not os.listdir(tmp_path)
 
 
@@ -198,8 +206,8 @@ def test_a_task_variant_is_trained_as_asked_and_its_table_kept_out_of_the_papers
     goes to --out, not to experiments/results' paper table."""
     paper = tmp_path / "paper_results"
     monkeypatch.setattr(driver, "RESULTS", str(paper))
-    cfg = driver.method_config("kick_ball", "sac", 0, 100, {}, {"shaping": 1.0})
-    assert dict(cfg.env_overrides) == {"shaping": 1.0}
+    cfg = driver.method_config("goal_task", "sac", 0, 100, {}, {"failure_distance": "goal"})
+    assert dict(cfg.env_overrides) == {"failure_distance": "goal"}
     out = tmp_path / "repro"
     run = driver.run_dir(str(out), "sac", 0)
     os.makedirs(run)
@@ -211,15 +219,15 @@ def test_a_task_variant_is_trained_as_asked_and_its_table_kept_out_of_the_papers
     args = ["--methods", "sac", "--seeds", "1", "--steps", "100", "--out", str(out), "--summarize-only"]
     titles = []
     monkeypatch.setattr(driver.curves, "plot", lambda c, path, title: titles.append(title))
-    assert driver.main("kick_ball", [*args, "--env-set", "shaping=1.0"]) == 0
-    assert titles == ["kick_ball (shaping=1.0): mean and std over seeds"]
+    assert driver.main("goal_task", [*args, "--env-set", "failure_distance=goal"]) == 0
+    assert titles == ["goal_task (failure_distance=goal): mean and std over seeds"]
     assert not paper.exists()
-    row = json.load(open(out / "reproduction.json"))["kick_ball"]["sac"]
-    assert row["env_overrides"] == {"shaping": 1.0} and row["success_mean"] == 0.25
-    assert "| kick_ball (shaping=1.0) | sac |" in (out / "REPRODUCTION.md").read_text()
+    row = json.load(open(out / "reproduction.json"))["goal_task"]["sac"]
+    assert row["env_overrides"] == {"failure_distance": "goal"} and row["success_mean"] == 0.25
+    assert "| goal_task (failure_distance=goal) | sac |" in (out / "REPRODUCTION.md").read_text()
     with pytest.raises(SystemExit):
-        driver.main("kick_ball", [*args, "--env-set", "shapin=1.0"])
-    assert "unknown env override 'shapin' for KickBallConfig; valid: [" in capsys.readouterr().err
+        driver.main("goal_task", [*args, "--env-set", "failure_distanc=goal"])
+    assert "unknown env override 'failure_distanc' for GoalTaskConfig; valid: [" in capsys.readouterr().err
 
 
 def test_the_readme_shows_the_glance_table_of_reproduction_json():
@@ -231,9 +239,10 @@ def test_the_readme_shows_the_glance_table_of_reproduction_json():
     assert text[start:end] == "\n" + driver.glance(table)
 
 
-def glance_cells(table: dict) -> dict:
-    """The glance table's one task row, as header -> cell."""
-    header, _, line = [[c.strip() for c in row.strip("|").split("|")] for row in driver.glance(table).splitlines()]
+def glance_cells(table: dict, task: str = "reacher") -> dict:
+    """The glance table's row of `task`, as header -> cell."""
+    header, _, *rows = [[c.strip() for c in row.strip("|").split("|")] for row in driver.glance(table).splitlines()]
+    line = next(r for r in rows if r[0].split(" (")[0] == task)
     return dict(zip(header, line, strict=True))
 
 
@@ -246,7 +255,10 @@ def test_the_glance_table_bolds_hidio_at_its_target_and_says_what_was_not_run(tm
     cell = glance_cells(table)
     assert cell["hidio_action"] == "**0.96 +- 0.01**" and cell["hidio_state_diff"] == "0.94 +- 0.01"
     assert cell["sac"] == "0.97 +- 0.01"  # a baseline is never bolded: the target is HIDIO's
-    assert cell["hidio_state_action"] == cell["sac_actrepeat"] == "not run"
+    assert cell["hidio_state_action"] == cell["sac_actrepeat"] == cell["hiro"] == cell["hippo"] == "not run"
+    # every paper task has its row, a task no run reached the budget of all "not run"
+    kick = glance_cells(table, "kick_ball")
+    assert [kick[m] for m in (*driver.METHODS, *driver.BASELINES)] == ["not run"] * 7 and kick["budget"] == "5M"
     assert cell["budget"] == "3M" and cell["setting"] == "10 ms x 2, normalised"
     assert cell["HIDIO group: wall-clock, card"] == "11.0 min, H100"  # the group's slowest member
     table["reacher"]["sac"] = {**table["reacher"]["sac"], "physics": "5 ms x 4", "normalize_observations": False}

@@ -1,7 +1,6 @@
 """SAC's losses against hand computations (with and without jit), the tanh-Gaussian maths, alpha's target entropy,
 the Polyak target and its update period."""
 
-import dataclasses
 import math
 
 import chex
@@ -102,91 +101,3 @@ def test_learned_alpha_moves_fixed_alpha_does_not():
         new, m = jax.jit(learner.update)(state, _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2))
         assert (float(new.log_alpha) != float(state.log_alpha)) == moves
         assert float(m["alpha"]) == pytest.approx(1.0 if fixed is None else fixed)
-
-
-@pytest.mark.parametrize("torso", [False, True])
-def test_fused_update_equals_three_passes(torso):
-    """One pass per network (sac.fused_update) computes the update of the textbook three passes, noise included."""
-    make_torso = None
-    obs = lambda k: jax.random.normal(k, (16, 3))  # noqa: E731
-    if torso:  # a structured input with an int leaf, as HIDIO's worker has
-        make_torso = lambda: networks.WorkerTorso(embed=8, option_length=3)  # noqa: E731
-        obs = lambda k: {"states": jax.random.normal(k, (16, 3, 3)), "actions": jnp.zeros((16, 3, 2)),  # noqa: E731
-                         "steps_left": jax.random.randint(k, (16,), 0, 3), "option": jax.random.normal(k, (16, 4))}
-    learner = dataclasses.replace(_learner(period=1), make_torso=make_torso)
-    k = jax.random.split(jax.random.PRNGKey(3), 4)
-    batch = sac.Batch(obs(k[0]), jax.random.uniform(k[1], (16, 2), minval=-1, maxval=1),
-                      jax.random.normal(k[2], (16,)), jnp.full((16,), 0.9), obs(k[3]))
-    example = jax.tree_util.tree_map(lambda x: x[:1], batch.obs)
-    state = learner.init(jax.random.PRNGKey(0), example, jnp.zeros((1, 2)))
-    out = {}
-    for fused in (True, False):
-        upd = jax.jit(dataclasses.replace(learner, fused=fused).update)
-        s, m = state, None
-        for i in range(3):
-            s, m = upd(s, batch, jax.random.PRNGKey(10 + i))
-        out[fused] = (s, m)
-    chex.assert_trees_all_close(out[True], out[False], rtol=1e-4, atol=1e-5)
-    assert float(out[True][1]["critic_loss"]) > 0
-
-
-def test_flat_optimizer_is_the_same_adam():
-    """sac.flat_optimizer (Adam over the params flattened into one vector) takes the steps of leaf-by-leaf Adam."""
-    learner = _learner(period=1)
-    state = learner.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
-    flat = dataclasses.replace(learner, flat_optimizer=True)
-    out = {}
-    for name, lr in (("leaves", learner), ("flat", flat)):
-        s = lr.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
-        upd = jax.jit(lr.update)
-        for i in range(3):
-            s, _ = upd(s, _batch(jax.random.PRNGKey(1 + i)), jax.random.PRNGKey(10 + i))
-        out[name] = (s.actor_params, s.critic_params, s.log_alpha)
-    chex.assert_trees_all_close(out["flat"], out["leaves"], rtol=1e-5, atol=1e-6)
-    moved = jax.tree_util.tree_leaves(out["flat"][1])[0] - jax.tree_util.tree_leaves(state.critic_params)[0]
-    assert float(jnp.max(jnp.abs(moved))) > 1e-4
-
-
-def test_critic_on_its_own_stream_is_the_same_update():
-    """sac.critic_stream puts the critic's side in a stream-annotated call (XLA runs it beside the actor's on a
-    GPU; here, an ordinary call): the compiled update carries the annotation and takes the same steps."""
-    learner = _learner(period=1)
-    state = learner.init(jax.random.PRNGKey(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
-    streamed = dataclasses.replace(learner, critic_stream=1)
-    batch, key = _batch(jax.random.PRNGKey(1)), jax.random.PRNGKey(2)
-    assert '_xla_stream_annotation = "1"' in jax.jit(streamed.update).lower(state, batch, key).as_text()
-    assert "_xla_stream_annotation" not in jax.jit(learner.update).lower(state, batch, key).as_text()
-    out = {}
-    for name, lr in (("one", learner), ("two", streamed)):
-        s, upd = state, jax.jit(lr.update)
-        for i in range(3):
-            s, m = upd(s, _batch(jax.random.PRNGKey(1 + i)), jax.random.PRNGKey(10 + i))
-        out[name] = (s, m)
-    chex.assert_trees_all_close(out["two"], out["one"], rtol=1e-6, atol=1e-7)
-
-
-def test_streams_use_the_transform_spelling_of_jax_0_11(monkeypatch):
-    """jax 0.11 (the GPU machine's) made `compute_on` a function transform with required keyword arguments; the
-    context-manager call of 0.10 raised a TypeError there. Under a stand-in with 0.11's signature, on_stream
-    must go through it with the stream's compute type."""
-    from hidio_jax import streams
-
-    calls = []
-
-    def compute_on(f=None, *, compute_type, out_memory_spaces, compiler_options=None):
-        calls.append((compute_type, out_memory_spaces))
-        return f
-
-    monkeypatch.setattr(streams._public, "compute_on", compute_on)
-    assert streams.on_stream(3, lambda x, y: {"sum": x + y}, 1.0, 2.0) == {"sum": 3.0}
-    assert calls == [("gpu_stream:3", jax.memory.Space.Device)]
-
-
-def test_a_negative_stream_is_refused():
-    from hidio_jax import config as config_lib
-    from hidio_jax.streams import on_stream
-
-    with pytest.raises(ValueError, match="sac.critic_stream must be >= 0"):
-        config_lib.experiment_config("reacher", "sac", {"sac.critic_stream": -1}).validate()
-    with pytest.raises(ValueError, match="stream must be >= 0"):
-        on_stream(-2, lambda x: x, 1.0)

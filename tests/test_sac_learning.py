@@ -9,7 +9,8 @@ import pytest
 
 from hidio_jax import config as config_lib
 from hidio_jax.experiment import build
-from hidio_jax.loop import TRACE_COUNTS, summarize
+from hidio_jax.loop import TRACE_COUNTS
+from hidio_jax.runner import summarize
 
 STEPS = 48_000
 OVERRIDES = {
@@ -24,7 +25,10 @@ OVERRIDES = {
 @pytest.fixture(scope="module")
 def experiment():
     cfg = config_lib.experiment_config("reacher", "sac", OVERRIDES,
-                                       env_overrides={"distance_reward": 1.0, "episode_length": 50})
+                                       env_overrides={"distance_reward": 1.0, "episode_length": 50,
+                                                      # SAC's learning, not the arm's integrator: Euler compiles
+                                                      # 2.5x faster than Reacher's RK4 on 2 cores
+                                                      "integrator": "euler"})
     return build(cfg)
 
 

@@ -41,8 +41,8 @@ _CALLERS = {"call", "async-start"}  # their called computation's instructions co
 
 def body_kernels(hlo_text: str) -> tuple[int, int]:
     """(instructions that launch work, conditionals) in the largest while body of an optimised HLO module (the
-    scanned update), the bodies of the calls it makes included (a part put on a stream of its own is an async call;
-    hidio_jax/streams.py). A nested loop or conditional counts as one; on a GPU each conditional is a host sync."""
+    scanned update), the bodies of the calls it makes (plain or async) included. A nested loop or conditional
+    counts as one; on a GPU each conditional is a host sync."""
     bodies = dict(re.findall(r"\n(%?[\w.\-]+) \(.*?\) -> .*? \{\n(.*?)\n\}", hlo_text, re.S))
     whiles = set(re.findall(r"body=(%?[\w.\-]+)", hlo_text))
 

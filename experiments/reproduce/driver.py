@@ -39,6 +39,8 @@ METHODS = {
     "sac": ("sac", {}),
     "sac_actrepeat": ("sac_actrepeat", {}),
 }
+# The paper's hierarchical baselines (hidio_jax has neither yet): the table keeps their columns, "not run" until then.
+BASELINES = ("hiro", "hippo")
 # The paper's env-step budgets (Section 4) and what it reports (Figure 4, read off the curves).
 BUDGET = {"reacher": 3_000_000, "pusher": 3_000_000, "goal_task": 5_000_000, "kick_ball": 5_000_000}
 # The success rates the project sets out to reach (issue #8: at or above the paper's figures, mean over seeds).
@@ -62,7 +64,8 @@ def method_config(task: str, method: str, seed: int, steps: int, overrides: dict
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; valid: {list(METHODS)}")
     algo, own = METHODS[method]
-    return config_lib.experiment_config(task, algo, {**config_lib.ONE_GPU[task], **own, "loop.seed": seed,
+    # point_mass (envs_mjx.DEV_NAMES), the tests' cheap task, has no one-GPU scale, budget or target of the paper's
+    return config_lib.experiment_config(task, algo, {**config_lib.ONE_GPU.get(task, {}), **own, "loop.seed": seed,
                                                      "loop.total_steps": steps, **overrides}, env_overrides)
 
 
@@ -201,7 +204,8 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
                        "eval_episodes": int(finals[0].get("eval_episodes", 0)), "card": on,
                        "normalize_observations": normalized(done), "physics": physics(done),
                        **({"env_overrides": v} if (v := task_variant(done)) else {}),
-                       "target": TARGET[task], **time_to_target(done, TARGET[task])}
+                       "target": TARGET.get(task),
+                       **(time_to_target(done, TARGET[task]) if task in TARGET else {})}
     if per_method:
         c = {m: curves.method_curve(p) for m, p in per_method.items()}
         label = task_label(task, task_variant([os.path.dirname(p) for ps in per_method.values() for p in ps]))
@@ -220,36 +224,39 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
 
 
 def glance(table: dict) -> str:
-    """One row per task, one column per method: the final success (mean +- std over seeds), bold where HIDIO
-    reaches the target, 'not run' where no run of it reached the budget; then the settings (physics step,
-    observation; each with its methods where they differ) and the HIDIO group's wall-clock (its 3 features x
-    seeds in one program) and card."""
-    lines = ["| task | budget | the paper | " + " | ".join(METHODS) + " | setting | HIDIO group: wall-clock, card |",
-             "|---|---|---|" + "---|" * len(METHODS) + "---|---|"]
-    tasks = [t for t in BUDGET if t in table] + [t for t in table if t not in BUDGET]
+    """One row per paper task (and per other task in `table`), one column per method and paper baseline: the final
+    success (mean +- std over seeds), bold where HIDIO reaches the target, 'not run' where no run of it reached the
+    budget; then the settings (physics step, observation; each with its methods where they differ) and the HIDIO
+    group's wall-clock (its 3 features x seeds in one program) and card."""
+    columns = (*METHODS, *BASELINES)
+    lines = ["| task | budget | the paper | " + " | ".join(columns) + " | setting | HIDIO group: wall-clock, card |",
+             "|---|---|---|" + "---|" * len(columns) + "---|---|"]
+    tasks = list(BUDGET) + [t for t in table if t not in BUDGET]
     for task in tasks:
-        rows = table[task]
+        rows = table.get(task, {})
         cells = []
-        for method in METHODS:
+        for method in columns:
             r = rows.get(method)
             if r is None:
                 cells.append("not run")
                 continue
             cell = f"{r['success_mean']:.2f} +- {r['success_std']:.2f}"
-            met = METHODS[method][0] == "hidio" and r["success_mean"] >= r.get("target", TARGET.get(task, 1.0))
+            hidio = METHODS.get(method, ("",))[0] == "hidio"
+            target = r.get("target", TARGET.get(task))
+            met = hidio and target is not None and r["success_mean"] >= target
             cells.append(f"**{cell}**" if met else cell)
         settings: dict[str, list[str]] = {}
         for method, r in rows.items():
             key = f"{r.get('physics', '?')}, {'normalised' if r.get('normalize_observations') else 'raw'}"
             settings.setdefault(key, []).append(method)
         # Methods run under different settings are named with theirs, so that a row never reads as like for like.
-        setting = next(iter(settings)) if len(settings) == 1 else "; ".join(
+        setting = "-" if not settings else next(iter(settings)) if len(settings) == 1 else "; ".join(
             f"{s} ({', '.join(ms)})" for s, ms in settings.items())
         hidio = [r for m, r in rows.items() if METHODS.get(m, ("",))[0] == "hidio"]
         group = (f"{max(r['wall_clock_s'] for r in hidio) / 60:.1f} min, "
                  f"{', '.join(dict.fromkeys(r['card'] for r in hidio))}") if hidio else "-"
         budget = f"{BUDGET[task] / 1e6:.0f}M" if task in BUDGET else "?"
-        labels = dict.fromkeys(task_label(task, r.get("env_overrides", {})) for r in rows.values())
+        labels = dict.fromkeys(task_label(task, r.get("env_overrides", {})) for r in rows.values()) or [task]
         lines.append(f"| {', '.join(labels)} | {budget} | {PAPER.get(task, '')} | " + " | ".join(cells) +
                      f" | {setting} | {group} |")
     return "\n".join(lines) + "\n"
@@ -284,18 +291,18 @@ def markdown(table: dict) -> str:
              "Final deterministic evaluation at the paper's budget, mean +- std over the seeds that reached it",
              "(written by `python -m experiments.reproduce.<task>`; runs and curves in its --out directory).", "",
              "Settings: the paper's (docs/algorithm.md) at one GPU's scale, `hidio_jax/config.py` ONE_GPU: 256 envs",
-             "for Pusher and Reacher, 128 envs x 25 steps per iteration for GoalTask and KickBall (32 x 100 before",
-             "2026-12-16), so a replay ratio of 32 (the reference's: 410 and 102). 'obs': whether the networks read",
-             "the observation normalised by running statistics (sac.normalize_observations, `hidio_jax/config.py`",
-             "TUNED) or raw, as the reference does. 'physics':",
-             "the physics step the runs trained with (GoalTask and KickBall: 12.5 ms x 8 since 2026-12-16, 25 ms x 4",
-             "before; envs_mjx/diff_drive.py says why).", "",
+             "for Pusher and Reacher, 128 envs x 25 steps per iteration for GoalTask and KickBall, so a replay ratio",
+             "of 32 (the reference's: 410 and 102). 'obs': whether the networks read the observation normalised by",
+             "running statistics (sac.normalize_observations, `hidio_jax/config.py` TUNED) or raw, as the reference",
+             "does. 'physics': the physics step the runs trained with (docs/tasks.md).", "",
+             "HIRO and HiPPO, the paper's hierarchical baselines, are not implemented yet: their columns say",
+             "'not run'.", "",
              "A method's seeds train batched with the other methods of its algorithm, so its wall-clock is the",
              "group's: the time to the budget of all of them at once.", "",
              "Target: the mean success over seeds the project sets out to reach (the paper's figure); 'reached' is the",
              "first evaluation where it did, in env steps and the group's training wall-clock (compile included).", "",
-             "A variant of a task (--env-set, e.g. KickBall's shaping) is never a row here: its table is written to",
-             "its own --out directory, and its task column names the change (docs/reproduction.md).", "",
+             "A variant of a task (--env-set, e.g. GoalTask's failure_distance=goal) is never a row here: its table is",
+             "written to its own --out directory, and its task column names the change (docs/reproduction.md).", "",
              "At a glance (bold: HIDIO at or above the target; the full rows below):", "", glance(table),
              "| task | method | obs | physics | success | seeds | env steps | wall-clock | target | reached | card | "
              "the paper |",
@@ -310,9 +317,13 @@ def markdown(table: dict) -> str:
                          f"{r['success_mean']:.2f} +- {r['success_std']:.2f} | "
                          f"{r['seeds']} | "
                          f"{r['env_steps'] / 1e6:.2f}M | {r['wall_clock_s'] / 60:.1f} min | "
-                         f"{r.get('target', TARGET.get(task, 0)):.2f} | {reached} | {r['card']} | "
+                         f"{target_cell(r.get('target', TARGET.get(task)))} | {reached} | {r['card']} | "
                          f"{PAPER.get(task, '')} |")
     return "\n".join(lines) + "\n"
+
+
+def target_cell(target: float | None) -> str:
+    return "-" if target is None else f"{target:.2f}"
 
 
 DONE_LINE = "reproduce: all written"
@@ -323,17 +334,19 @@ def main(task: str, argv=None, started: float | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, of {list(METHODS)}")
     p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--steps", type=float, default=BUDGET[task], help="env steps per run (default: the paper's)")
+    p.add_argument("--steps", type=float, default=BUDGET.get(task),
+                   help="env steps per run (default: the paper's; needed for a task it has no budget for)")
     p.add_argument("--out", default=os.path.join("runs", f"reproduce_{task}"))
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop (checkpointed) once this wall-clock, counted from the command's start, is spent; "
                         "a later call resumes")
     p.add_argument("--finish-grace", type=float, default=0.0, metavar="SECONDS",
                    help="with --time-limit: a group that can end within this much past the limit goes on to its "
-                        "end instead of stopping (scripts/gpu_session.sh gives it GRACE_S of its margin)")
+                        "end instead of stopping (scripts/gpu/gpu_session.sh gives it GRACE_S of its margin)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides for all runs")
     p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
-                   help="a variant of the task for all runs (typed fields of its config, e.g. shaping=1.0)")
+                   help="a variant of the task for all runs (typed fields of its config, e.g. "
+                        "failure_distance=goal on goal_task)")
     p.add_argument("--results", default=None,
                    help=f"where reproduction.json and REPRODUCTION.md go (default {RESULTS}; with --env-set, --out: "
                         "a variant's table never lands in the paper's)")
@@ -355,6 +368,8 @@ def main(task: str, argv=None, started: float | None = None) -> int:
         if args.devices < 1:
             raise ValueError(f"--devices must be >= 1, got {args.devices}")
         check_finish_grace(args.finish_grace, args.time_limit)
+        if args.steps is None:
+            raise ValueError(f"the paper has no budget for {task!r}: give --steps")
         steps, seeds = int(args.steps), list(range(args.seeds))
         overrides = parse_sets(args.set, "--set")
         env_overrides = config_lib.typed_env_overrides(task, parse_sets(args.env_set, "--env-set"))
@@ -378,7 +393,7 @@ def main(task: str, argv=None, started: float | None = None) -> int:
               f"seeds at {r['env_steps']} env steps, {r['wall_clock_s']:.0f}s per run")
     if unfinished:
         print(f"unfinished (run again to resume): {', '.join(unfinished)}")
-    # scripts/gpu_session.sh reads this line: a watchdog abort after it came while jax tore down at exit, with
+    # scripts/gpu/gpu_session.sh reads this line: a watchdog abort after it came while jax tore down at exit, with
     # every checkpoint closed and the table written, not in a stalled chunk.
     print(DONE_LINE, flush=True)
     return 0

@@ -46,7 +46,6 @@ from hidio_jax.discriminator import Discriminator, discriminator_loss, intrinsic
 from hidio_jax.networks import WorkerTorso, target_entropy
 from hidio_jax.parallel import pmean, psum
 from hidio_jax.sac import SAC, Batch, SACState, keep_if, update_if
-from hidio_jax.streams import on_stream
 
 # The step records that learning reads only at a window's last step (worker_batch): gathered for that row alone,
 # not W times.
@@ -126,7 +125,6 @@ class HIDIOAgent:
     min_option_length: int = 0
     features: tuple[str, ...] = ()
     axis_name: str | None = None  # data parallel (hidio_jax/parallel.py); see with_devices
-    scheduler_stream: int = 0  # > 0: the scheduler's update on this GPU stream, beside the worker's (streams.py)
     normalize_observations: bool = False
     pretrain_steps: int = 0  # this run's hidio.pretrain_steps (a value in its state: see with_run)
     pretrain_clock: bool = False  # the state carries a PretrainClock: some run of the family pre-trains
@@ -134,17 +132,15 @@ class HIDIOAgent:
     @classmethod
     def from_config(cls, cfg, obs_size: int, action_size: int) -> HIDIOAgent:
         h, s = cfg.hidio, cfg.sac
-        scheduler = SAC.from_config(s, h.option_dim)
-        scheduler = dataclasses.replace(
-            scheduler, target_entropy=target_entropy(h.option_dim, h.scheduler_target_entropy_delta),
-            critic_stream=0 if h.scheduler_stream else scheduler.critic_stream)  # XLA does not nest streams
+        scheduler = dataclasses.replace(SAC.from_config(s, h.option_dim),
+                                        target_entropy=target_entropy(h.option_dim, h.scheduler_target_entropy_delta))
         worker = dataclasses.replace(SAC.from_config(s, action_size), hidden=tuple(h.worker_hidden),
                                      fixed_alpha=h.worker_alpha)
         agent = cls(scheduler, worker, Discriminator(tuple(h.discriminator_hidden), h.option_dim), obs_size,
                     action_size, h.option_length, h.option_dim, h.feature, h.shortsighted, s.gamma, s.batch_size,
                     s.learning_rate, h.scheduler_warmup, h.uniform_options, h.worker_embed,
-                    scheduler_stream=h.scheduler_stream, normalize_observations=s.normalize_observations,
-                    pretrain_steps=h.pretrain_steps, pretrain_clock=h.pretrain_steps > 0)
+                    normalize_observations=s.normalize_observations, pretrain_steps=h.pretrain_steps,
+                    pretrain_clock=h.pretrain_steps > 0)
         return agent.with_shapes()
 
     def with_shapes(self, max_option_length: int = 0, min_option_length: int = 0,
@@ -388,16 +384,11 @@ class HIDIOAgent:
         # The replay holds raw observations: read here at the statistics of the moment.
         window = normalizer.normalize_transitions(state.obs_norm, sample["window"])
         sb = normalizer.normalize_transitions(state.obs_norm, sample["options"])
-        # First in program order, so that with scheduler_stream its stream starts before the worker's work.
         sched_batch = Batch(sb["obs"], sb["option"], sb["reward"], sb["discount"], sb["next_obs"])
-
-        def scheduler_side(ready, s, batch, key):  # needs nothing of the worker's: it may run beside it
-            return update_if(ready, lambda st: self.scheduler.update(st, batch, key), s)
-
         ready = sample["scheduler_ready"]
         if state.pretrain is not None:
             ready = ready & ~state.pretrain.pretraining
-        scheduler, sm = on_stream(self.scheduler_stream, scheduler_side, ready, state.scheduler, sched_batch, k_su)
+        scheduler, sm = update_if(ready, lambda st: self.scheduler.update(st, sched_batch, k_su), state.scheduler)
 
         next_obs = window["next_obs"][:, -1]
         next_option, _ = self.scheduler.sample(state.scheduler.actor_params, next_obs, k_next)
