@@ -1,6 +1,6 @@
 """When this process started, so that a command's `--time-limit` counts the whole command: Python's imports and
 jax's start-up come before the training loop's own clock starts (2.6 s on 2 CPU cores; 12-17 s on the GPU machine,
-from where a watchdog's abort caught a run on 2026-12-24), and a limit counted from the loop left that much less of
+measured where a watchdog's abort caught a run), and a limit counted from the loop left that much less of
 the command's margin to the stop's checkpoint."""
 
 import os

@@ -212,8 +212,9 @@ class ExperimentConfig:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
 
-# What a run saved before 2026-12-16 ran with but did not record: saves then held only env_overrides, over the
-# task defaults of their day. The diff-drive tasks' physics step has since gone from 25 ms x 4 to 12.5 ms x 8.
+# What a run saved before saves recorded the whole task config ran with but did not record: those held only
+# env_overrides, over the task defaults of their day. The diff-drive tasks' physics step has since gone from 25 ms
+# x 4 to 12.5 ms x 8.
 ENV_DEFAULTS_BEFORE_RECORDING: dict[str, dict[str, Any]] = {
     "goal_task": {"timestep": 0.025, "n_substeps": 4},
     "kick_ball": {"timestep": 0.025, "n_substeps": 4},
@@ -284,7 +285,7 @@ PAPER: dict[str, dict[str, Any]] = {
 # (0.75 ms per physics step at 96 envs on an H200): by two GoalTask SAC runs on different days (25 ms and 12.5 ms
 # steps, H100), 32 x 100 spent about 80% of its GPU time on physics, and HIDIO's 9 runs would have needed about
 # 25 minutes, more than one session's GPU time. At 128 x 25 GoalTask's SAC group made 13.4-15.5K env steps/s per
-# run on one H100 (2026-12-22), 3.1x the 32 x 100 layout (docs/performance.md, "The reproduction's groups").
+# run on one H100, 3.1x the 32 x 100 layout (docs/performance.md, "The reproduction's groups").
 ONE_GPU: dict[str, dict[str, Any]] = {
     "pusher": {"loop.num_envs": 256},
     "reacher": {"loop.num_envs": 256},

@@ -208,8 +208,8 @@ _PACKED_SIZE = 64  # scan_packed stacks outputs of at most this many elements (a
 def scan_packed(body, init, xs=None, length: int | None = None):
     """jax.lax.scan whose body's small outputs (scalars, or per-run vectors of a batched group) travel stacked, one
     array per dtype and shape: at every step the loop then writes one slice of a [T, ..., n] buffer instead of a
-    [T, ...] buffer per output, which on a GPU is a kernel each (a profile of HIDIO's Reacher loop, one H200,
-    2026-12-23: 27 such writes per iteration, most of them metrics). The same outputs, split back after the
+    [T, ...] buffer per output, which on a GPU is a kernel each (a profile of HIDIO's Reacher loop, one H200:
+    27 such writes per iteration, most of them metrics). The same outputs, split back after the
     loop; larger ones (replay records) are scanned as they are."""
     layout = {}
 

@@ -256,7 +256,7 @@ def sample_env_ring(ring: EnvRing, key: jax.Array, batch: int):
 
     The search is unrolled (log2(num_envs) steps of straight-line code that XLA fuses): jax.random.choice's
     default search is a while loop, 46 kernels of each iteration of HIDIO's Reacher loop at 1024 envs (a profile
-    on one H200, 2026-12-23), a fifth of all the kernels it has beyond our SAC's."""
+    on one H200), a fifth of all the kernels it has beyond our SAC's."""
     cum = jnp.cumsum(ring.size)
     i = jax.random.randint(key, (batch,), 0, jnp.maximum(cum[-1], 1))
     env = jnp.minimum(jnp.searchsorted(cum, i, side="right", method="scan_unrolled"), ring.size.shape[0] - 1)

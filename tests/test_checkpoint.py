@@ -236,7 +236,7 @@ def test_bad_paths_and_damaged_or_foreign_checkpoints_are_refused(runs, tmp_path
 
 
 def test_a_state_laid_out_by_other_code_is_refused_naming_its_leaves(runs, monkeypatch):
-    """A save from before a task metric was added (KickBall's ball_out, 2026-12-21) has fewer leaves than this
+    """A save from before a task metric was added (KickBall's ball_out) has fewer leaves than this
     code's state: refused, naming them, before any array is read, and the run dir is left as it was."""
     full, _ = runs
     _template.run = full
@@ -322,7 +322,7 @@ def test_the_solver_loop_as_a_scan_does_not_hold_a_resume_to_another_config():
 
 
 def test_a_run_records_its_task_config_and_an_older_save_keeps_the_physics_of_its_day():
-    """Since 2026-12-16 a saved config holds the whole task config; a save from before holds only env_overrides,
+    """A saved config holds the whole task config; a save from before it did holds only env_overrides,
     over the defaults of its day, when GoalTask and KickBall stepped at 25 ms x 4 (now 12.5 ms x 8). Such a run
     resumes and evaluates on the physics it trained on, and is refused as another config by a run on today's."""
     cfg = config_lib.experiment_config("goal_task", "hidio", env_overrides={"distractor_penalty": 0.0})

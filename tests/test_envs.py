@@ -226,7 +226,8 @@ def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
     ctrls = np.stack([np.asarray(env._ctrl(jnp.asarray(a))) for a in acts[:10, 0]])
     q_ref = c_rollout(env.build_model(orig), orig.n_substeps, data0, ctrls)
     ours, ref = quantities(name, np.asarray(traj["qpos"])[:10, 0]), quantities(name, q_ref)
-    # Guards against regressions, set above the drift measured on 2026-12-12 (docs/notebook/benchmarks_history.md):
+    # Guards against regressions, set above the drift measured when they were written
+    # (docs/notebook/benchmarks_history.md):
     # the reacher's original integrator is RK4 and the fast one Euler, which alone gives about 0.16-0.18 rad over 10
     # steps (C MuJoCo, either way); the pusher's 0.015-0.05 rad comes from dropping eulerdamp.
     bound = {"arm_joints_rad": 0.25 if name == "reacher" else 0.08, "puck_xy_m": 0.02, "robot_xy_m": 0.05,
@@ -240,7 +241,7 @@ def test_robot_stays_out_of_the_walls():
     """KickBall's shared rollout with slots that hold arcs into the side walls at full speed (the same robot,
     walls and contact pairs as GoalTask's; experiments/bench/wall_check.py drives both from eight poses): no
     chassis corner gets 0.15 m past a wall. The bound tells the shipped 12.5 ms physics step from the 25 ms one,
-    whose walls were soft against the implicitly integrated servos: 0.19-0.41 m on these slots (2026-12-14), and
+    whose walls were soft against the implicitly integrated servos: 0.19-0.41 m on these slots, and
     before the bumper spheres 1.25-1.43 m (MJX's box-plane contact keeps only the corners within 1 mm of the
     deepest, so a slightly turned chassis met the wall at one edge)."""
     from experiments.bench.wall_check import corner_penetration
@@ -408,16 +409,17 @@ def test_ball_inertia_sets_the_speed_a_kicked_ball_rolls_on_at():
         envs_mjx.make("kick_ball", ball_inertia=-0.1)
 
 
-@pytest.mark.parametrize("name", ["goal_task", "reacher", "pusher"])
+@pytest.mark.parametrize("name", ["reacher", "pusher"])
 def test_the_fixed_loop_gives_mjx_own_physics(name):
-    # GoalTask: contacts with the walls and distractors, and 4 solver iterations, so the solver has work to do;
-    # its default is MJX's own loop. The arms' default is the scan (envs_mjx/arm.py), so that their every other
-    # test steps it; the puck's contacts give Pusher's solver work. Each task's default is test_envs' rollout,
-    # compiled once (tests/rollouts.py); the other loop is compiled here. Reacher's pair runs under Euler: the scan
-    # replaces the solver's loop whatever the integrator (envs_mjx/fixed_solver.py has no integrator in it), and
-    # MJX's own loop inside RK4's four stages took over 3 minutes to compile on 2 cores, Euler's pair under one.
+    # The arms' default is the scan (envs_mjx/arm.py), so that their every other test steps it; the puck's contacts
+    # give Pusher's solver work. The diff-drive tasks keep MJX's own loop by default (the scan measured no faster
+    # there, docs/performance.md), so their fixed loop, an option, is not compiled here (2 minutes on 2 cores).
+    # Pusher's default is test_envs' rollout, compiled once (tests/rollouts.py); its own loop is compiled here.
+    # Reacher's pair runs under Euler: the scan replaces the solver's loop whatever the integrator
+    # (envs_mjx/fixed_solver.py has no integrator in it), and MJX's own loop inside RK4's four stages took over 3
+    # minutes to compile on 2 cores, Euler's pair under one.
     env = envs_mjx.make(name)
-    assert env.config.fixed_solver_loop is (name != "goal_task")
+    assert env.config.fixed_solver_loop
     actions = jax.random.uniform(jax.random.PRNGKey(8), (steps_for(env), N_ENVS, env.action_size), minval=-1.0,
                                  maxval=1.0)
     integrator = "euler" if name == "reacher" else None
@@ -432,8 +434,7 @@ def test_the_fixed_loop_gives_mjx_own_physics(name):
     # step 37, at a joint limit). So: the physics over the first 25 steps, and the fresh state of every reset.
     np.testing.assert_allclose(fixed[:25], own[:25], rtol=0, atol=1e-5)
     done = (np.asarray(fixed_run["done"]) > 0) & (np.asarray(own_run["done"]) > 0)
-    if name != "goal_task":  # the arms' episodes end on the clock: every env, twice
-        assert done.sum() == 2 * N_ENVS
+    assert done.sum() == 2 * N_ENVS  # the arms' episodes end on the clock: every env, twice
     np.testing.assert_array_equal(fixed[done], own[done])
 
 

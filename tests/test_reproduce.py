@@ -189,7 +189,7 @@ def test_time_to_target_is_the_first_eval_whose_seed_mean_reaches_it(tmp_path):
 
 def test_the_table_names_each_groups_physics_step_and_refuses_a_mix(tmp_path):
     """A run's config.json gives its physics step: its recorded task config, or for a save from before that was
-    recorded (2026-12-16) the defaults of its day (GoalTask 25 ms x 4; now 12.5 ms x 8)."""
+    recorded the defaults of its day (GoalTask 25 ms x 4; now 12.5 ms x 8)."""
     now = config_lib.experiment_config("goal_task", "sac").to_dict()
     before = {k: v for k, v in now.items() if k != "env_config"}
     for name, cfg in (("now", now), ("before", before)):

@@ -1,6 +1,8 @@
-"""Flat SAC learns: on a dense-reward Reacher (reward -distance + the sparse hit), across 2 seeds, the
-deterministic policy ends far above the same policy before training (a random network). The same compiled
-training chunk serves both seeds: the trace-count check (a run compiles its training step once) rides on it."""
+"""Flat SAC learns: on a dense-reward PointMass (reward -distance + the sparse hit; the machinery's cheap task,
+envs_mjx.DEV_NAMES: the learner, not a paper task's physics, is under test, and the paper tasks' learning is the
+reproduction's), across 2 seeds, the deterministic policy ends far above the same policy before training (a random
+network). The same compiled training chunk serves both seeds: the trace-count check (a run compiles its training
+step once) rides on it."""
 
 import jax
 import jax.numpy as jnp
@@ -24,22 +26,19 @@ OVERRIDES = {
 
 @pytest.fixture(scope="module")
 def experiment():
-    cfg = config_lib.experiment_config("reacher", "sac", OVERRIDES,
-                                       env_overrides={"distance_reward": 1.0, "episode_length": 50,
-                                                      # SAC's learning, not the arm's integrator: Euler compiles
-                                                      # 2.5x faster than Reacher's RK4 on 2 cores
-                                                      "integrator": "euler"})
+    cfg = config_lib.experiment_config("point_mass", "sac", OVERRIDES,
+                                       env_overrides={"distance_reward": 1.0, "episode_length": 50})
     return build(cfg)
 
 
-def test_sac_beats_random_on_dense_reacher_across_seeds_and_compiles_once(experiment):
+def test_sac_beats_random_on_dense_point_mass_across_seeds_and_compiles_once(experiment):
     exp = experiment
     before = TRACE_COUNTS["chunk"]
     finals, untrained = [], []
     for seed in (0, 1):
         state = exp.trainer.init(jax.random.PRNGKey(seed))
-        # The bar: the same evaluation of the randomly initialised policy (about -60 over 50 steps: the arm
-        # about 1.2 m from the goal; uniformly random actions score about -55).
+        # The bar: the same evaluation of the randomly initialised policy (-29 and -38 over 50 steps for these
+        # seeds: the mass drifts, away from the goal as often as towards it).
         untrained.append(float(exp.evaluate(state.agent, jax.random.PRNGKey(100 + seed))["return_mean"]))
         while int(state.env_steps) < STEPS:
             state, metrics = exp.trainer.chunk(state)
@@ -47,7 +46,8 @@ def test_sac_beats_random_on_dense_reacher_across_seeds_and_compiles_once(experi
         ev = exp.evaluate(state.agent, jax.random.PRNGKey(100 + seed))
         finals.append(float(ev["return_mean"]))
     assert TRACE_COUNTS["chunk"] - before == 1, "the training chunk was traced more than once"
-    # A policy that reaches and holds the goal scores above 0. A margin of 30 is far outside seed noise of either.
+    # A policy that reaches and holds the goal scores above 0 (these seeds: 38 and 37, at most 50). A margin of 30
+    # is far outside seed noise of either.
     for r, r0 in zip(finals, untrained, strict=True):
         assert r > r0 + 30.0, (finals, untrained)
 

@@ -96,7 +96,7 @@ def synthetic_replay(exp, key: jax.Array, rows: int):
 def time_scanned(fn, args, count: int, repeats: int = 1) -> tuple[float, float, object]:
     """(seconds per count of a jitted fn, its compile seconds, the compiled program): the median of `repeats` timed
     calls after a warm one. A call of a millisecond or two (the loop's split) varies by half from one call to the
-    next (2026-12-24, H100: one call put HIDIO's insert at 8.8% of a step, later ones at 4.7-5.7%)."""
+    next (H100: one call put HIDIO's insert at 8.8% of a step, later ones at 4.7-5.7%)."""
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - t0
