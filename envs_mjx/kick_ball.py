@@ -41,7 +41,7 @@ class KickBallConfig(DiffDriveConfig):
         super().validate()
         if not (math.isfinite(self.ball_inertia) and self.ball_inertia >= 0):
             raise ValueError(f"ball_inertia must be a finite moment of inertia >= 0 in kg m^2 (0: the geom's solid "
-                             f"sphere, the original's ball; the reference's 0.00323), got {self.ball_inertia}")
+                             f"sphere; the default is the SDF's 0.00323), got {self.ball_inertia}")
 
 
 class KickBall(DiffDriveTask):

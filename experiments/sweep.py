@@ -43,10 +43,9 @@ from hidio_jax import compile_cache
 from hidio_jax import config as config_lib
 from hidio_jax import features as feats
 from hidio_jax.batched import BatchedRuns, run_slice, shared_config
-from hidio_jax.evaluate import eval_summary
 from hidio_jax.loop import TRACE_COUNTS
 from hidio_jax.run_log import RunLog, rewind, versions, write_config, write_json_atomic
-from hidio_jax.runner import Chunk, TimeLimit, env_steps_of, run_chunks, summarize
+from hidio_jax.runner import Chunk, TimeLimit, chunk_record, env_steps_of, run_chunks
 from hidio_jax.train import parse_sets
 
 
@@ -122,13 +121,13 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
               f"{'' if meta['with_replay'] else ' (their replay was not saved: starting from empty ones)'}",
               flush=True)
     saver = ckpt.Checkpointer(out_dir, loop.checkpoint_keep) if loop.checkpoint_every else None
-    logs, wall_before = [], []
+    logs, wall_before, start = [], [], env_steps_of(state)
     for name, cfg in zip(names, cfgs, strict=True):
         d = os.path.join(out_dir, "runs", name)
         os.makedirs(d, exist_ok=True)
         write_config(d, cfg, device=jax.devices()[0].device_kind)
         # A fresh group rewinds to 0: records of an attempt killed before its first checkpoint are not this run's.
-        wall_before.append(rewind(d, int(state.env_steps[0])))
+        wall_before.append(rewind(d, start))
         logs.append(RunLog(d, tensorboard=False))
     print(f"{len(cfgs)} runs of {cfgs[0].algo} on {cfgs[0].env} in one program, {loop.total_steps} env steps each, "
           f"{loop.num_envs} envs, replay ratio {cfgs[0].replay_ratio:.1f}; device {jax.devices()[0].device_kind}",
@@ -139,7 +138,7 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=loop.total_steps * len(cfgs), initial=env_steps_of(state) * len(cfgs), unit="step",
+        bar = tqdm(total=loop.total_steps * len(cfgs), initial=start * len(cfgs), unit="step",
                    unit_scale=True, dynamic_ncols=True, file=sys.stdout, desc=f"{len(cfgs)} runs")
     first_chunk_s = None
 
@@ -148,12 +147,10 @@ def train_batched(cfgs: list[config_lib.ExperimentConfig], names: list[str], out
         first_chunk_s = c.seconds if first_chunk_s is None else first_chunk_s
         wall, rates = time.perf_counter() - t_start, []
         for r, log in enumerate(logs):
-            record = summarize(run_slice(c.metrics, r, axis=1))
-            record.update(env_steps=c.env_steps, env_steps_per_s=c.env_steps_per_s, wall_s=wall,
-                          total_wall_s=wall_before[r] + wall)
-            if c.evals is not None:
-                ev = eval_summary(run_slice(c.evals, r), loop.eval_episodes)
-                record.update({f"eval_{k}": v for k, v in ev.items()})
+            evals = None if c.evals is None else run_slice(c.evals, r)
+            record, ev = chunk_record(run_slice(c.metrics, r, axis=1), evals, c, loop.eval_episodes, wall,
+                                      wall_before[r])
+            if ev is not None:
                 rates.append(round(float(ev["success_rate"]), 2))
             log.write(record)
         if c.evals is not None and bar is None:  # a log line per evaluation where no bar shows the progress

@@ -238,9 +238,18 @@ REMOVED_ENV_FIELDS: dict[str, dict[str, Any]] = {
 }
 
 
+def without_noops(fields: dict[str, Any], noops: dict[str, Any]) -> dict[str, Any]:
+    """`fields` less the removed ones (the keys of `noops`) that hold the value at which they changed nothing."""
+    return {k: v for k, v in fields.items() if not (k in noops and v == noops[k])}
+
+
 def _without_removed(name: str, fields: dict[str, Any]) -> dict[str, Any]:
-    removed = {**REMOVED_TASK_FIELDS, **REMOVED_ENV_FIELDS.get(name, {})}
-    return {k: v for k, v in fields.items() if k not in removed or v != removed[k]}
+    return without_noops(fields, {**REMOVED_TASK_FIELDS, **REMOVED_ENV_FIELDS.get(name, {})})
+
+
+def _saved_overrides(d: dict) -> dict[str, Any]:
+    """A saved config's env_overrides, less removed task fields at their no-op values."""
+    return _without_removed(envs_mjx.canonical_name(d["env"]), {k: v for k, v in d.get("env_overrides") or ()})
 
 
 def saved_env_config(d: dict) -> dict[str, Any]:
@@ -249,8 +258,7 @@ def saved_env_config(d: dict) -> dict[str, Any]:
     name = envs_mjx.canonical_name(d["env"])
     if "env_config" in d:
         return {**env_config(name, {}), **_without_removed(name, d["env_config"])}
-    overrides = {k: v for k, v in d.get("env_overrides") or ()}
-    return env_config(name, {**ENV_DEFAULTS_BEFORE_RECORDING.get(name, {}), **overrides})
+    return env_config(name, {**ENV_DEFAULTS_BEFORE_RECORDING.get(name, {}), **_saved_overrides(d)})
 
 
 # The authors' per-env settings (docs/algorithm.md, "The authors' settings"). Keys are dotted config paths. Pusher
@@ -431,7 +439,7 @@ def from_dict(d: dict) -> ExperimentConfig:
     """Inverse of `to_dict` (for config.json in a run dir). Where the saved task config differs from today's
     defaults (a default changed since, as the diff-drive tasks' physics step did), the difference becomes an
     env override, so the run's env is the one it trained on."""
-    overrides = {k: v for k, v in d.get("env_overrides") or ()}
+    overrides = _saved_overrides(d)
     today = env_config(d["env"], {})
     overrides.update({k: v for k, v in saved_env_config(d).items() if v != today.get(k)})
     return ExperimentConfig(
@@ -450,8 +458,7 @@ REMOVED_OPTIONS: dict[str, dict[str, Any]] = {
 
 def without_removed_options(name: str, section: dict) -> dict:
     """A saved config section (`sac`, `loop`, `hidio`) less the removed options it holds at their no-op values."""
-    noop = REMOVED_OPTIONS.get(name, {})
-    return {k: v for k, v in section.items() if not (k in noop and v == noop[k])}
+    return without_noops(section, REMOVED_OPTIONS.get(name, {}))
 
 
 def _section(cls, d: dict, name: str):

@@ -19,6 +19,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from hidio_jax.evaluate import eval_summary
 from hidio_jax.loop import TASK_PREFIX
 
 
@@ -34,12 +35,20 @@ class Chunk:
     steps_before: int
     seconds: float  # the chunk's own call
     eval_seconds: float  # the latest evaluation's (the first one's includes its compile)
-    done: bool
-    stopping: bool  # the time limit stops the run here, short of its budget
+    env_steps_per_s: float  # per run, over the chunk's call
 
-    @property
-    def env_steps_per_s(self) -> float:
-        return (self.env_steps - self.steps_before) / self.seconds
+
+def chunk_record(metrics: dict, evals: dict | None, c: Chunk, eval_episodes: int, wall_s: float,
+                 wall_before_s: float) -> tuple[dict, dict | None]:
+    """One run's metrics.jsonl record of a chunk (its metrics and evals, on the host, sliced to the run) and its
+    evaluation's summary (None where none was due). total_wall_s adds the commands before this one."""
+    record = summarize(metrics)
+    record.update(env_steps=c.env_steps, env_steps_per_s=c.env_steps_per_s, wall_s=wall_s,
+                  total_wall_s=wall_before_s + wall_s)
+    ev = None if evals is None else eval_summary(evals, eval_episodes)
+    if ev is not None:
+        record.update({f"eval_{k}": v for k, v in ev.items()})
+    return record, ev
 
 
 def env_steps_of(state) -> int:
@@ -76,15 +85,14 @@ def run_chunks(program, state, loop, report: Callable[[Chunk], None], evaluate: 
                 evals = jax.device_get(evaluate(state, new_steps))
                 eval_s = time.perf_counter() - t_eval
                 next_eval = (new_steps // every + 1) * every
-            stopping = not done and limit.reached(program, total - new_steps, per_iteration, short,
-                                                  (new_steps - steps) / dt, eval_s)
-            report(Chunk(state, jax.device_get(metrics), evals, new_steps, steps, dt, eval_s, done, stopping))
+            rate = (new_steps - steps) / dt
+            stopping = not done and limit.reached(program, total - new_steps, per_iteration, short, rate, eval_s)
+            report(Chunk(state, jax.device_get(metrics), evals, new_steps, steps, dt, eval_s, rate))
             if next_save is not None and (new_steps >= next_save or done or stopping):
                 save(new_steps, state, stopping)
                 next_save = (new_steps // save_every + 1) * save_every
             if not done and not stopping:
-                compile_ahead(program, state, total - new_steps, per_iteration, short, limit.left(),
-                              (new_steps - steps) / dt)
+                compile_ahead(program, state, total - new_steps, per_iteration, short, limit.left(), rate)
             steps = new_steps
             if stopping:
                 break
@@ -225,7 +233,6 @@ def _prefer(compiled, jitted):
             return jitted(state)
 
     return call
-
 
 
 def summarize(metrics: dict) -> dict:

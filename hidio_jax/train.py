@@ -27,10 +27,10 @@ import envs_mjx  # noqa: F401  (sets MJX's CPU flag before jax creates a backend
 from hidio_jax import clock, compile_cache, parallel
 from hidio_jax import config as config_lib
 from hidio_jax import replay as rb
-from hidio_jax.evaluate import eval_key, eval_summary
+from hidio_jax.evaluate import eval_key
 from hidio_jax.experiment import build
 from hidio_jax.run_log import RunLog, rewind, versions, write_config
-from hidio_jax.runner import Chunk, TimeLimit, run_chunks, summarize
+from hidio_jax.runner import Chunk, TimeLimit, chunk_record, run_chunks
 
 
 def parse_sets(items: list[str] | None, flag: str) -> dict[str, str]:
@@ -135,12 +135,10 @@ def run(cfg: config_lib.ExperimentConfig, run_dir: str, progress: bool = True, t
 
     def report(c: Chunk) -> None:
         nonlocal last_eval
-        record = summarize(c.metrics)
-        record.update(env_steps=c.env_steps, iterations=int(c.state.iterations), env_steps_per_s=c.env_steps_per_s,
-                      wall_s=time.perf_counter() - t_start, total_wall_s=wall_before + time.perf_counter() - t_start)
-        if c.evals is not None:
-            last_eval = eval_summary(c.evals, cfg.loop.eval_episodes)
-            record.update({f"eval_{k}": v for k, v in last_eval.items()})
+        record, ev = chunk_record(c.metrics, c.evals, c, cfg.loop.eval_episodes, time.perf_counter() - t_start,
+                                  wall_before)
+        record["iterations"] = int(c.state.iterations)
+        last_eval = ev or last_eval
         log.write(record)
         if c.evals is not None:  # after the write, so that the curve holds this evaluation
             log.plot(f"{cfg.algo} on {cfg.env}")

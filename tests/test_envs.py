@@ -226,12 +226,11 @@ def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
     ctrls = np.stack([np.asarray(env._ctrl(jnp.asarray(a))) for a in acts[:10, 0]])
     q_ref = c_rollout(env.build_model(orig), orig.n_substeps, data0, ctrls)
     ours, ref = quantities(name, np.asarray(traj["qpos"])[:10, 0]), quantities(name, q_ref)
-    # Guards against regressions, set above the drift measured when they were written
-    # (docs/notebook/benchmarks_history.md):
-    # the reacher's original integrator is RK4 and the fast one Euler, which alone gives about 0.16-0.18 rad over 10
-    # steps (C MuJoCo, either way); the pusher's 0.015-0.05 rad comes from dropping eulerdamp.
-    bound = {"arm_joints_rad": 0.25 if name == "reacher" else 0.08, "puck_xy_m": 0.02, "robot_xy_m": 0.05,
-             "robot_yaw_rad": 0.05, "ball_xy_m": 0.05}
+    # Guards against regressions, set above the drift measured when ours differed from the original (Reacher at
+    # Euler: 0.16-0.18 rad over 10 steps; Pusher without eulerdamp: 0.015-0.05 rad;
+    # docs/notebook/benchmarks_history.md). Both now run the original's integrator and damping, so these bounds are
+    # loose; the fidelity bench (experiments/fidelity/arms.py) measures the agreement itself.
+    bound = {"arm_joints_rad": 0.25 if name == "reacher" else 0.08, "puck_xy_m": 0.02}
     for k in ref:
         err = float(np.max(np.abs(ours[k] - ref[k])))
         assert err < bound[k], f"{name} {k}: drift {err:.4f} over 10 steps"

@@ -5,6 +5,7 @@ the random-action statistics over 200 steps need more sequences than a test affo
 import pytest
 
 from experiments.fidelity import pioneer
+from hidio_jax.evaluate import binomial_ci
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +32,6 @@ def test_the_ball_bounces_and_is_kicked_as_in_the_reference():
     assert 0.5 <= pioneer.bounce(2.0) <= 0.7  # the reference's own restitution, the SDF's 0.6 give or take
 
 
-def test_wilson_interval():
-    lo, hi = pioneer.wilson(5, 300)
+def test_the_success_interval_is_wilsons():
+    lo, hi = binomial_ci(5, 300)
     assert lo < 5 / 300 < hi and lo == pytest.approx(0.00714, abs=1e-4) and hi == pytest.approx(0.0384, abs=1e-4)

@@ -121,8 +121,8 @@ def test_kick_ball_success_inside_gate_only():
 @pytest.mark.parametrize("name", ["goal_task", "kick_ball"])
 def test_placement_respects_arena_and_separation(name):
     env, states = envs_mjx.make(name), _resets(name)
-    first = "goal" if name == "goal_task" else "ball"
-    objects = np.asarray(jax.vmap(lambda d: env.object_xy(d, (first, *env.distractor_bodies)))(states.pipeline_state))
+    objects = np.asarray(jax.vmap(lambda d: env.object_xy(d, (env.goal_body, *env.distractor_bodies)))(
+        states.pipeline_state))
     if name == "kick_ball":
         assert np.all(np.abs(objects[:, 0]) <= 1.0)
     assert np.all(np.abs(objects) <= 5.0)

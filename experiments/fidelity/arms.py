@@ -53,6 +53,8 @@ from mujoco import mjx
 import envs_mjx
 from envs_mjx.base import ASSETS
 from experiments.fidelity.report import Check, format_table, reference_path, write_report
+from hidio_jax import config as config_lib
+from hidio_jax.train import parse_sets
 
 TASKS = ("reacher", "pusher")
 ARM_ROOT = "r_shoulder_pan_link"
@@ -301,15 +303,6 @@ def arm_checks(task: str, sequences: int = 20, steps: int = 100, seed: int = 0) 
     return measure(task, sequences, steps, seed)[0]
 
 
-def _value(text: str):
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False}.get(text.lower(), text)
-
-
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", default=",".join(TASKS))
@@ -319,13 +312,12 @@ def main(argv=None):
     p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
                    help="an override of our env's config (e.g. integrator=euler), to measure a variant")
     args = p.parse_args(argv)
-    overrides = {}
-    for item in args.env_set:
-        k, v = item.split("=", 1)
-        overrides[k.strip()] = _value(v.strip())
+    raw = parse_sets(args.env_set, "--env-set")
     checks, extra = [], {}
     for t in args.tasks.split(","):
         name = envs_mjx.canonical_name(t)
+        # typed by the task's own config fields: a bad key or value is refused, naming the valid ones
+        overrides = config_lib.typed_env_overrides(name, raw) if raw else {}
         c, e = measure(name, args.sequences, args.steps, args.seed, **overrides)
         print(format_table(f"\n{name}: ours (MJX) against the original MJCF in C MuJoCo", c))
         checks += c

@@ -26,6 +26,7 @@ import numpy as np
 
 import envs_mjx
 from experiments.fidelity.report import Check, format_table, write_report
+from hidio_jax.evaluate import binomial_ci
 
 REFERENCE_STEP = 0.0025  # SocialRobot's max_sim_step_time
 CONTROL_DT = 0.1
@@ -217,17 +218,6 @@ def random_actions(n: int, steps: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform(-1.0, 1.0, (n, steps, 2))
 
 
-def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The 95% Wilson interval of a binomial rate."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, mid - half), min(1.0, mid + half))
-
-
 def robot_checks(sequences: int = 100, long_sequences: int = 100, seed: int = 0, camera: bool = True,
                  **env_overrides) -> tuple[list[Check], dict]:
     """The robot alone (the ball parked): the same random actions from the origin facing +x, 5 s and 20 s; full
@@ -320,7 +310,7 @@ def kick_ball_checks(episodes: int = 300, seed: int = 0, **env_overrides) -> tup
     checks += [
         Check(task, "random actions, ball displacement, mean", disp_o, disp_r, "rel", 0.25, "m"),
         Check(task, "random actions, success rate (in the reference's 95% interval)", goals_o / episodes,
-              goals_r / episodes, "interval", wilson(goals_r, episodes)),
+              goals_r / episodes, "interval", binomial_ci(goals_r, episodes)),
     ]
     return checks, {"episodes": episodes, "goals_reference": goals_r, "goals_ours": goals_o}
 
