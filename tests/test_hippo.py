@@ -214,6 +214,25 @@ def test_an_epoch_is_a_permutation_of_the_rollout():
         agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], rec), 5)
 
 
+def test_presampled_epochs_compute_the_advantages_once():
+    """loop.presample draws every epoch's minibatches with one vmap over the epochs' keys. The advantages depend on
+    the rollout alone, so vmap leaves their GAE scans unbatched: one [T, N] pass per level per iteration, not one per
+    epoch."""
+    agent = _agent(rollout=4, minibatches=2)
+    t, n = 4, 2
+    zeros = jnp.zeros((t, n))
+    rec = {"obs": jnp.zeros((t, n, 3)), "tau": zeros, "z": jnp.zeros((t, n), jnp.int32), "manager": zeros,
+           "action": jnp.zeros((t, n, 2)), "logp_h": zeros, "logp_l": zeros, "v_h": zeros, "v_l": zeros,
+           "boot_h": zeros, "boot_l": zeros, "reward": zeros, "done": zeros, "termination": zeros}
+    replay = rb.insert(agent.init_replay(jax.tree_util.tree_map(lambda x: x[0], rec), t), rec)
+    keys = jax.random.split(jax.random.PRNGKey(0), 7)
+    jaxpr = jax.make_jaxpr(lambda r, k: jax.vmap(lambda kk: agent.sample(None, r, kk))(k))(replay, keys)
+    scans = [e for e in jaxpr.jaxpr.eqns if e.primitive.name == "scan"]
+    assert len(scans) == 2  # GAE for the manager and for the skills
+    for e in scans:
+        assert [v.aval.shape for v in e.outvars] == [(n,), (t, n)]  # no epoch axis
+
+
 # --- the config ------------------------------------------------------------------------------------------------
 def test_paper_values_per_task_and_json_round_trip():
     arm, gt = config_lib.experiment_config("pusher", "hippo"), config_lib.experiment_config("goal_task", "hippo")
