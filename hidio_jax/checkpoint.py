@@ -44,8 +44,11 @@ def _unflat(template, flat: dict):
 
 
 def _abstract(tree) -> dict:
-    """What to restore into: the template's shapes, dtypes and placement (a sharded state comes back sharded)."""
-    return {k: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None))
+    """What to restore into: the template's shapes, dtypes and placement (a sharded state comes back sharded). A
+    leaf that has no placement (a shape alone) goes to this process's default device, not to the devices it was
+    saved from, which may not be here (a GPU's checkpoint evaluated on a CPU)."""
+    here = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    return {k: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None) or here)
             for k, x in _flat(tree).items()}
 
 

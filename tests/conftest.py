@@ -132,6 +132,11 @@ def background_findings(config, path: str, timeout_s: float = 1500) -> dict:
     return json.loads(read("stdout").strip().splitlines()[-1])
 
 
+def background_dir(config, path: str) -> str:
+    """The folder the background checks of test module `path` wrote their runs to (after `background_findings`)."""
+    return _started(config)[path][1]
+
+
 def pytest_sessionfinish(session):
     for proc, out in _started(session.config).values():
         if proc.poll() is None:  # the session ended before a test waited for it (-x, a deselect, a crash)

@@ -2,14 +2,18 @@
 when XLA starts): the same global batch gives the same update on 1 and on 4 devices (params within 1e-6, float
 rounding of the averaged gradient), the devices hold the same params and different envs after training, and a
 4-device HIDIO run cut and resumed from its checkpoint gives the metrics of the unbroken run, bit for bit, and a
-batched group of runs spread one per device trains as it does on one device.
-Also: bad device settings are refused before anything runs."""
+batched group of runs spread one per device trains as it does on one device, and its checkpoint, saved from 4
+devices, evaluates in this process of one. Also: bad device settings are refused before anything runs."""
 
+import os
+
+import jax
+import numpy as np
 import pytest
 
 from hidio_jax import config as config_lib
 from hidio_jax import parallel
-from tests.conftest import background_findings
+from tests.conftest import background_dir, background_findings
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +52,22 @@ def test_runs_spread_over_four_devices_train_as_on_one(findings):
     f = findings["spread"]
     assert f["finished"] and f["records"] == 2 and f["keys_match"]
     assert f["max_rel_diff"] < 1e-5
+
+
+def test_a_group_saved_from_four_devices_evaluates_on_one(findings, request):
+    """What `make eval` does with a GPU's checkpoint on a CPU: a run of the spread group, whose checkpoint holds
+    its arrays' placement on 4 devices, restored where those devices are not (this process has one). Its policy is
+    the one the group trained on one device made (within float rounding, as above)."""
+    from hidio_jax.eval_checkpoint import load_policy
+
+    out = background_dir(request.config, "tests/test_multidevice.py")
+    policies = {}
+    for where in ("one", "spread"):
+        _, _, _, agent, state = load_policy(os.path.join(out, where), 2)
+        policies[where] = jax.tree_util.tree_leaves(agent.policy_params(state))
+    assert all(x.devices() == {jax.devices()[0]} for x in policies["spread"])
+    for a, b in zip(policies["one"], policies["spread"], strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
 
 
 def test_bad_device_settings_are_refused():
