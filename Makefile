@@ -32,12 +32,10 @@ TEST_WORKERS ?= 2
 
 .PHONY: venv test lint train eval sweep reproduce bench-sweep bench-learner bench-loop bench-profile render bench-envs agreement fidelity clean
 
-# --no-compile: no .pyc for all of every package up front (16 s of a fresh venv's 38-49 s on 2 cores); Python
-# writes them for the modules that are imported, on first import.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q --no-compile -e '.[dev]'
+	$(BIN)/pip install -q -e '.[dev]'
 	rm -f $(VENV)/.installed-*; touch $(STAMP)
 
 venv: $(STAMP)
