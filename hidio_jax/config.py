@@ -548,6 +548,11 @@ PAPER_ALGO: dict[str, dict[str, dict[str, Any]]] = {
 }
 
 
+def foreign_keys(overrides, algo: str) -> list[str]:
+    """The dotted keys of `overrides` in another algo's own section (OWN_SECTIONS), sorted."""
+    return sorted(k for k in overrides if k.split(".")[0] in OWN_SECTIONS and k.split(".")[0] != algo)
+
+
 def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] | None = None,
                       env_overrides: dict[str, Any] | None = None) -> ExperimentConfig:
     """The paper's config for (env, algo), this project's departures for the task (TUNED), then `overrides`
@@ -561,7 +566,7 @@ def experiment_config(env: str, algo: str = "hidio", overrides: dict[str, Any] |
     by_algo = {} if name in envs_mjx.DEV_NAMES else PAPER_ALGO.get(algo, {}).get(name, {})
     cfg = apply_overrides(cfg, {**own, **ALGO_DEFAULTS[algo], **by_algo})
     # A baseline's own section is saved only for its algo (to_dict): set for another, it would be dropped unsaved.
-    foreign = sorted(k for k in (overrides or {}) if k.split(".")[0] in OWN_SECTIONS and k.split(".")[0] != algo)
+    foreign = foreign_keys(overrides or {}, algo)
     if foreign:
         owner = foreign[0].split(".")[0]
         raise ValueError(f"{', '.join(foreign)}: the {owner} section is algo {owner!r}'s, not {algo!r}'s; leave it "

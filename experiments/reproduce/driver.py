@@ -65,8 +65,8 @@ def method_config(task: str, method: str, seed: int, steps: int, overrides: dict
         raise ValueError(f"unknown method {method!r}; valid: {list(METHODS)}")
     algo, own = METHODS[method]
     # One --set serves every method of a call: a baseline's own section (hiro.*, hippo.*) reaches its method alone.
-    overrides = {k: v for k, v in overrides.items()
-                 if k.split(".")[0] not in config_lib.OWN_SECTIONS or k.startswith(algo + ".")}
+    foreign = config_lib.foreign_keys(overrides, algo)
+    overrides = {k: v for k, v in overrides.items() if k not in foreign}
     # point_mass (envs_mjx.DEV_NAMES), the tests' cheap task, has no one-GPU scale, budget or target of the paper's
     return config_lib.experiment_config(task, algo, {**config_lib.ONE_GPU.get(task, {}), **own, "loop.seed": seed,
                                                      "loop.total_steps": steps, **overrides}, env_overrides)
