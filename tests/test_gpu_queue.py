@@ -124,6 +124,12 @@ def test_a_new_group_needs_min_start_s_and_a_started_one_less(queue, tmp_path):
     (tmp_path / "runs/ra").mkdir(parents=True)  # a group with checkpoints on this machine resumes with less
     p, calls, _ = queue("reacher:ra:sac", MIN_START_S="500")
     assert [c[0] for c in calls] == ["ra"]
+    # So does one whose resume pack travelled to a fresh machine.
+    p, calls, out = queue("reacher:rb:sac", FAKE_CUT="rb")
+    shutil.rmtree(tmp_path / "runs/rb")
+    subprocess.run(["bash", "scripts/gpu/keep_resume.sh", str(out)], cwd=tmp_path, check=True, capture_output=True)
+    p, calls, _ = queue("reacher:rb:sac", MIN_START_S="500")
+    assert [c[0] for c in calls] == ["rb"] and "rb goes on from its resume pack" in p.stdout
 
 
 @pytest.mark.parametrize("item", ["goal_task:gt", "goal_task::sac", "a:b:c:d"])

@@ -74,7 +74,7 @@ def test_cut_run_resumes_and_the_table_counts_finished_runs(tmp_path, capsys):
     assert r["seeds"] == 2 and r["env_steps"] == 1200 and r["success_mean"] == pytest.approx(sum(finals) / 2)
     assert r["target"] is None and r["card"] == "cpu"  # no paper target for it; the device config.json recorded
     assert json.load(open(os.path.join(runs[0], "config.json")))["device"] == "cpu"
-    assert f"| {TASK} | sac |" in open(os.path.join(res, "REPRODUCTION.md")).read()
+    assert f"| {TASK} | sac (loop.num_envs=4, " in open(os.path.join(res, "REPRODUCTION.md")).read()  # its --set named
     assert os.path.isfile(os.path.join(out, "curves.png"))
 
     # Its checkpoint holds both runs: other runs are refused; one run's policy is taken out by its index and
@@ -225,6 +225,11 @@ def test_a_task_variant_is_trained_as_asked_and_its_table_kept_out_of_the_papers
     row = json.load(open(out / "reproduction.json"))["goal_task"]["sac"]
     assert row["env_overrides"] == {"failure_distance": "goal"} and row["success_mean"] == 0.25
     assert "| goal_task (failure_distance=goal) | sac |" in (out / "REPRODUCTION.md").read_text()
+    # An ablation's --set is named with its row; another algorithm's own section is not its change.
+    sets = ["--set", "sac.batch_size=64", "--set", "hippo.minibatches=8"]
+    assert driver.main("goal_task", [*args, "--env-set", "failure_distance=goal", *sets]) == 0
+    assert json.load(open(out / "reproduction.json"))["goal_task"]["sac"]["overrides"] == {"sac.batch_size": "64"}
+    assert "| goal_task (failure_distance=goal) | sac (sac.batch_size=64) |" in (out / "REPRODUCTION.md").read_text()
     with pytest.raises(SystemExit):
         driver.main("goal_task", [*args, "--env-set", "failure_distanc=goal"])
     assert "unknown env override 'failure_distanc' for GoalTaskConfig; valid: [" in capsys.readouterr().err

@@ -65,8 +65,7 @@ def method_config(task: str, method: str, seed: int, steps: int, overrides: dict
         raise ValueError(f"unknown method {method!r}; valid: {list(METHODS)}")
     algo, own = METHODS[method]
     # One --set serves every method of a call: a baseline's own section (hiro.*, hippo.*) reaches its method alone.
-    foreign = config_lib.foreign_keys(overrides, algo)
-    overrides = {k: v for k, v in overrides.items() if k not in foreign}
+    overrides = own_overrides(overrides, method)
     # point_mass (envs_mjx.DEV_NAMES), the tests' cheap task, has no one-GPU scale, budget or target of the paper's
     return config_lib.experiment_config(task, algo, {**config_lib.ONE_GPU.get(task, {}), **own, "loop.seed": seed,
                                                      "loop.total_steps": steps, **overrides}, env_overrides)
@@ -151,7 +150,7 @@ def physics(run_dirs: list[str]) -> str:
     steps = set()
     for d in run_dirs:
         e = config_lib.saved_env_config(json.load(open(os.path.join(d, "config.json"))))
-        steps.add(f"{e['timestep'] * 1000:g} ms x {e['n_substeps']}")
+        steps.add(f"{e['timestep'] * 1000:.3g} ms x {e['n_substeps']}")
     if len(steps) > 1:
         raise ValueError(f"runs {run_dirs} mix physics steps {sorted(steps)}; summarise them apart")
     return steps.pop()
@@ -184,9 +183,10 @@ def trained_on(run_dirs: list[str]) -> str | None:
 
 
 def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: int,
-              results_dir: str = RESULTS, card: str | None = None) -> dict:
+              results_dir: str = RESULTS, card: str | None = None, overrides: dict | None = None) -> dict:
     """Curves of every method's seeds and this task's row of reproduction.json / REPRODUCTION.md. The card is
-    `card`, else the one the runs recorded, else this process's device."""
+    `card`, else the one the runs recorded, else this process's device. `overrides` (the call's --set) are
+    recorded with each method's row, those of its own algorithm, so that an ablation's table names its change."""
     row, per_method = {}, {}
     for method in methods:
         dirs = [run_dir(out, method, s) for s in seeds]
@@ -206,6 +206,7 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
                        "wall_clock_s": sum(progress(d)[1] for d in done) / len(done),
                        "eval_episodes": int(finals[0].get("eval_episodes", 0)), "card": on,
                        "normalize_observations": normalized(done), "physics": physics(done),
+                       **({"overrides": own} if (own := own_overrides(overrides or {}, method)) else {}),
                        **({"env_overrides": v} if (v := task_variant(done)) else {}),
                        "target": TARGET.get(task),
                        **(time_to_target(done, TARGET[task]) if task in TARGET else {})}
@@ -224,6 +225,12 @@ def summarize(task: str, methods: list[str], seeds: list[int], out: str, steps: 
         if os.path.abspath(results_dir) == PAPER_RESULTS:
             update_readme(table)
     return row
+
+
+def own_overrides(overrides: dict, method: str) -> dict:
+    """The --set overrides that reach `method`: another algorithm's own section (hiro.*, hippo.*) does not."""
+    foreign = config_lib.foreign_keys(overrides, METHODS[method][0])
+    return {k: v for k, v in overrides.items() if k not in foreign}
 
 
 def glance(table: dict) -> str:
@@ -297,7 +304,8 @@ def markdown(table: dict) -> str:
              "for Pusher and Reacher, 128 envs x 25 steps per iteration for GoalTask and KickBall, so a replay ratio",
              "of 32 (the reference's: 410 and 102). 'obs': whether the networks read the observation normalised by",
              "running statistics (sac.normalize_observations, `hidio_jax/config.py` TUNED) or raw, as the reference",
-             "does. 'physics': the physics step the runs trained with (docs/tasks.md).", "",
+             "does. 'physics': the physics step the runs trained with (docs/tasks.md). A method's config changes",
+             "(--set), where a row has them, follow its name.", "",
              "HIRO and HiPPO, the paper's hierarchical baselines (docs/baselines.md): 'not run' until their groups",
              "have run.", "",
              "A method's seeds train batched with the other methods of its algorithm, so its wall-clock is the",
@@ -316,7 +324,9 @@ def markdown(table: dict) -> str:
             reached = "no" if hit is None else f"{hit / 1e6:.2f}M, {r['wall_clock_to_target_s'] / 60:.1f} min"
             obs = "normalised" if r.get("normalize_observations") else "raw"
             label = task_label(task, r.get("env_overrides", {}))
-            lines.append(f"| {label} | {method} | {obs} | {r.get('physics', '?')} | "
+            changed = ", ".join(f"{k}={v}" for k, v in r.get("overrides", {}).items())
+            name = f"{method} ({changed})" if changed else method
+            lines.append(f"| {label} | {name} | {obs} | {r.get('physics', '?')} | "
                          f"{r['success_mean']:.2f} +- {r['success_std']:.2f} | "
                          f"{r['seeds']} | "
                          f"{r['env_steps'] / 1e6:.2f}M | {r['wall_clock_s'] / 60:.1f} min | "
@@ -390,7 +400,7 @@ def main(task: str, argv=None, started: float | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     results = args.results or (args.out if env_overrides else RESULTS)
-    row = summarize(task, methods, seeds, args.out, steps, results, args.card)
+    row = summarize(task, methods, seeds, args.out, steps, results, args.card, overrides)
     for method, r in row.items():
         print(f"{task} {method:20s} success {r['success_mean']:.3f} +- {r['success_std']:.3f} over {r['seeds']} "
               f"seeds at {r['env_steps']} env steps, {r['wall_clock_s']:.0f}s per run")

@@ -8,7 +8,8 @@
 # QUEUE: space-separated task:name:methods (methods comma-separated, as --methods takes them). BUDGET_S (default
 # 588): the seconds the whole command may take. MARGIN_S (default 45) goes to each group. MIN_START_S (default
 # 300): a group not yet started starts only with this much left, enough for its first chunk (the compile and the
-# first evaluation: 57-160 s on a GPU) and its time limit's checkpoint; a started group resumes with MARGIN_S + 60.
+# first evaluation: 57-160 s on a GPU) and its time limit's checkpoint; a started group (its runs/ here, or its pack
+# in .resume/) resumes with MARGIN_S + 60.
 # Arguments after the script go to every group's reproduction (e.g. --seeds 1).
 set -o pipefail
 : "${OUT:?set OUT}" "${QUEUE:?set QUEUE (task:name:methods ...)}" "${BUDGET_S:=588}" "${MARGIN_S:=45}"
@@ -36,7 +37,10 @@ for item in $QUEUE; do
   fi
   left=$((BUDGET_S - SECONDS))
   need=$MIN_START_S
-  [ -d "runs/$name" ] && need=$((MARGIN_S + 60))
+  # Started: its checkpoints are on this machine, or its resume pack travelled here (a fresh machine).
+  if [ -d "runs/$name" ] || compgen -G ".resume/$name.resume.tgz.part-*" >/dev/null; then
+    need=$((MARGIN_S + 60))
+  fi
   if [ "$left" -lt "$need" ]; then
     echo "gpu_queue: ${left}s left, under the ${need}s that $name needs to start; run the queue again"
     exit 0
