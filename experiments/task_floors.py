@@ -16,6 +16,7 @@ every task's config (a key a task lacks is refused, naming its fields).
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 
@@ -29,7 +30,7 @@ from hidio_jax import config as config_lib
 from hidio_jax.evaluate import binomial_ci, first_episodes
 from hidio_jax.train import parse_sets
 
-POLICY_NAMES = ("random", "zero", "scripted", "reverse")  # a policy's index seeds its key: new ones go last
+POLICY_NAMES = ("random", "zero", "scripted", "reverse")  # its index seeds its key and picks its branch: new last
 
 
 def score(name: str, policy: str, episodes: int, key: jax.Array, env_overrides: dict | None = None) -> dict:
@@ -37,16 +38,25 @@ def score(name: str, policy: str, episodes: int, key: jax.Array, env_overrides: 
     `env_overrides` (typed fields of its config)."""
     if policy not in POLICY_NAMES:
         raise ValueError(f"unknown policy {policy!r}; valid: {list(POLICY_NAMES)}")
-    env = envs_mjx.make(name, **(env_overrides or {}))
+    run = _program(name, tuple(sorted((env_overrides or {}).items())), episodes)
+    seen, succ, length, ret, (_, sums, last) = jax.device_get(run(key, POLICY_NAMES.index(policy)))
+    n_success = float(succ.sum())
+    return {"episodes": episodes, "finished": float(seen.mean()), "success_rate": n_success / episodes,
+            "success_ci": list(binomial_ci(n_success, episodes)), "return_mean": float(ret.mean()),
+            "episode_length_mean": float(length.mean()),
+            "steps_to_success_mean": float(length[succ > 0].mean()) if n_success else None,
+            "metrics_step_mean": {k: float(v.sum() / length.sum()) for k, v in sums.items()},
+            "metrics_final_mean": {k: float(v.mean()) for k, v in last.items()}}
+
+
+@functools.cache
+def _program(name: str, env_overrides: tuple, episodes: int):
+    """The task's first episodes under the policy whose POLICY_NAMES index `run` is given: one compiled program for
+    every policy of a task (each a compile of its physics, 20-40 s on 2 cores), the policy a branch of it."""
+    env = envs_mjx.make(name, **dict(env_overrides))
     benv = envs_mjx.AutoResetBatchEnv(env, episodes)
     scripted = POLICIES[name]
-
-    def act(s, carry, k):
-        if policy == "random":
-            return jax.random.uniform(k, (episodes, env.action_size), minval=-1.0, maxval=1.0), carry
-        if policy in ("zero", "reverse"):
-            return jnp.full((episodes, env.action_size), 0.0 if policy == "zero" else -1.0, jnp.float32), carry
-        return jax.vmap(lambda st: scripted(env, st))(s), carry
+    shape = (episodes, env.action_size)
 
     # The task's own terms (env.metrics: KickBall's ball_x, ball_out, ...) over each slot's first episode: their
     # sum over its steps and their value on its last, the first a per-transition mean as training logs it.
@@ -56,18 +66,18 @@ def score(name: str, policy: str, episodes: int, key: jax.Array, env_overrides: 
         last = {k: jnp.where(live, v, last[k]) for k, v in nxt.metrics.items()}
         return live & (nxt.done == 0), sums, last
 
-    def run(key):
+    def run(key, policy_index):
+        def act(s, carry, k):
+            branches = (lambda: jax.random.uniform(k, shape, minval=-1.0, maxval=1.0),  # in POLICY_NAMES' order
+                        lambda: jnp.zeros(shape, jnp.float32),
+                        lambda: jax.vmap(lambda st: scripted(env, st))(s).astype(jnp.float32),
+                        lambda: jnp.full(shape, -1.0, jnp.float32))
+            return jax.lax.switch(policy_index, branches), carry
+
         zeros = {k: jnp.zeros(episodes, jnp.float32) for k in env.metric_names}
         return first_episodes(benv, act, follow, (jnp.ones(episodes, bool), zeros, zeros), key, env.episode_length)
 
-    seen, succ, length, ret, (_, sums, last) = jax.device_get(jax.jit(run)(key))
-    n_success = float(succ.sum())
-    return {"episodes": episodes, "finished": float(seen.mean()), "success_rate": n_success / episodes,
-            "success_ci": list(binomial_ci(n_success, episodes)), "return_mean": float(ret.mean()),
-            "episode_length_mean": float(length.mean()),
-            "steps_to_success_mean": float(length[succ > 0].mean()) if n_success else None,
-            "metrics_step_mean": {k: float(v.sum() / length.sum()) for k, v in sums.items()},
-            "metrics_final_mean": {k: float(v.mean()) for k, v in last.items()}}
+    return jax.jit(run)
 
 
 def main(argv=None):

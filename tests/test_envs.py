@@ -1,6 +1,8 @@
 """The four MJX tasks through the batch wrapper: shapes, determinism, resets, success, robustness; the solver loop as
 a scan and the reset drawn on every step change neither the physics nor the episodes."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -18,6 +20,13 @@ HORIZON = {"reacher": 100, "pusher": 100, "goal_task": 100, "kick_ball": 200}
 # failure radius (the last distractor's initial distance + 2) 18% of its episodes fail on their first step, and
 # the torque-driven robot turns slowly (its camera link's inertia).
 SCRIPTED_MIN = {"reacher": 0.9, "pusher": 0.9, "goal_task": 0.35, "kick_ball": 0.2}
+
+
+@functools.cache
+def idle_rollout(name: str):
+    """Two episodes of zero actions, run once per task for the tests that read them (a KickBall rollout runs for
+    about 10 s on 2 cores)."""
+    return rollout(name, jax.random.PRNGKey(5), scripted=False)
 
 
 def episode_success(traj) -> np.ndarray:
@@ -66,7 +75,7 @@ def test_shapes_dtypes_and_determinism(name):
     _, _, again = rollout(name, key, acts)
     np.testing.assert_array_equal(np.asarray(traj["obs"]), np.asarray(again["obs"]))
     # Another key: other initial states.
-    s0b, _, _ = rollout(name, jax.random.PRNGKey(4), acts)
+    s0b = idle_rollout(name)[0]
     assert not np.allclose(np.asarray(s0.obs), np.asarray(s0b.obs))
 
 
@@ -83,7 +92,7 @@ def _task_layout(name, traj):
 @pytest.mark.parametrize("name", list(SIZES))
 def test_truncation_termination_final_obs_and_fresh_episodes(name):
     env = envs_mjx.make(name)
-    s0, _, traj = rollout(name, jax.random.PRNGKey(5), scripted=False)  # zero actions
+    s0, _, traj = idle_rollout(name)
     term, trunc, done = (np.asarray(traj[k]) for k in ("termination", "truncation", "done"))
     np.testing.assert_array_equal(done, np.maximum(term, trunc))
     assert not np.any((term > 0) & (trunc > 0))
@@ -147,8 +156,7 @@ def test_scripted_controller_succeeds_and_zero_actions_do_not(name):
     _, _, traj = rollout(name, jax.random.PRNGKey(6), scripted=True)
     rate = episode_success(traj).mean()
     assert rate >= SCRIPTED_MIN[name], f"{name}: scripted success {rate:.2f} < {SCRIPTED_MIN[name]}"
-    _, _, idle = rollout(name, jax.random.PRNGKey(6), scripted=False)
-    idle_rate = episode_success(idle).mean()
+    idle_rate = episode_success(idle_rollout(name)[2]).mean()
     # The pusher's puck starts about 0.29 m from the goal, 0.25 is success: a few starts are inside already.
     assert idle_rate <= (0.15 if name == "pusher" else 0.0), f"{name}: zero actions succeed {idle_rate:.2f}"
 
@@ -408,7 +416,11 @@ def test_ball_inertia_sets_the_speed_a_kicked_ball_rolls_on_at():
         envs_mjx.make("kick_ball", ball_inertia=-0.1)
 
 
-@pytest.mark.parametrize("name", ["reacher", "pusher"])
+# Pusher's pair compiles its own loop with the puck's contacts: 1.8 minutes of a CI run (2 cores, beside the rest of
+# the suite), so it is a long run. In the suite Reacher's pair checks the scan (envs_mjx/fixed_solver.py, the same
+# for both arms) against MJX's loop, and, where the original models are at hand, tests/test_fidelity_arms.py checks
+# Pusher's physics through the scan against the original's.
+@pytest.mark.parametrize("name", ["reacher", pytest.param("pusher", marks=pytest.mark.slow)])
 def test_the_fixed_loop_gives_mjx_own_physics(name):
     # The arms' default is the scan (envs_mjx/arm.py), so that their every other test steps it; the puck's contacts
     # give Pusher's solver work. The diff-drive tasks keep MJX's own loop by default (the scan measured no faster
@@ -491,7 +503,9 @@ def test_a_reset_computes_positions_only_and_the_first_step_is_that_of_a_full_fo
     same, every field of the physics bit for bit. Pusher: the puck's contacts; GoalTask: the walls' and the
     distractors', and MJX's own solver loop."""
     env = envs_mjx.make(name)
-    s = env.reset(jax.random.PRNGKey(3))
+    # Committed to the device as forward's output is (it reads the committed model), so that one compiled step
+    # serves both states: jit keys its programs on commitment too, and a second compile of the step is 10-25 s.
+    s = jax.device_put(jax.jit(env.reset)(jax.random.PRNGKey(3)), jax.devices()[0])
     full = s.replace(pipeline_state=jax.jit(mjx.forward)(env.mjx_model, s.pipeline_state))
     np.testing.assert_array_equal(s.obs, env._observe(full.pipeline_state, s.info))
     # what the reset leaves out is not nothing: some field that forward fills differs
@@ -499,7 +513,9 @@ def test_a_reset_computes_positions_only_and_the_first_step_is_that_of_a_full_fo
                                                          jax.tree_util.tree_leaves(full.pipeline_state), strict=True)]
     assert any(left_out)
     action = jax.random.uniform(jax.random.PRNGKey(4), (env.action_size,), minval=-1.0, maxval=1.0)
-    ours, theirs = env.step(s, action), env.step(full, action)
+    step = jax.jit(env.step)
+    ours, theirs = step(s, action), step(full, action)
+    assert step._cache_size() == 1
     assert np.abs(np.asarray(ours.pipeline_state.qvel)).max() > 1e-3  # it moved
     for a, b in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(theirs), strict=True):
         np.testing.assert_array_equal(a, b)

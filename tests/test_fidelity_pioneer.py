@@ -20,8 +20,10 @@ def test_the_robot_follows_the_wheeled_reference(robot):
                  "full-forward speed at 1 s", "spin in place, yaw turned in 1 s"):
         c = checks[name]
         assert c.passed, c.row()
-    # The check can fail: a robot without the camera link's inertia turns 3.7 times as far in a second's spin.
-    light, _ = pioneer.robot_checks(sequences=8, long_sequences=0, camera_mass=0.0, camera_inertia=0.0)
+    # The check can fail: a robot without the camera link's inertia turns 3.7 times as far in a second's spin. The
+    # reference drops it here, so that our side runs the program compiled above (another model of ours is another
+    # compile of MJX's physics: half a minute on 2 cores).
+    light, _ = pioneer.robot_checks(sequences=8, long_sequences=0, camera=False)
     assert not {c.quantity: c for c in light}["spin in place, yaw turned in 1 s"].passed
 
 

@@ -296,5 +296,5 @@ def test_pretrain_steps_are_checked():
         config_lib.experiment_config("reacher", "hidio", {"hidio.pretrain_steps": 100,
                                                           "loop.total_steps": 100}).validate()
     # Without pre-training the state has no clock (that a clock at 0 is joint training: tests/test_sweep.py).
-    assert HIDIOAgent.from_config(config_lib.experiment_config("reacher", "hidio"), 4, 2).init(
-        jax.random.PRNGKey(0)).pretrain is None
+    agent = HIDIOAgent.from_config(config_lib.experiment_config("reacher", "hidio"), 4, 2)
+    assert jax.eval_shape(agent.init, jax.random.PRNGKey(0)).pretrain is None  # traced only: no full-size init

@@ -18,7 +18,9 @@ from hidio_jax.experiment import build
 
 D = 2
 CHANCE = D / 3.0
-STEPS = 160_000
+# At 100K env steps the loss is at 0.08 of chance and a held option's error at 0.02 (2 CPU cores: a 45 s compile,
+# then about 20 s of training): both far below the bounds of 0.25.
+STEPS = 100_000
 
 
 @pytest.fixture(scope="module")

@@ -28,6 +28,9 @@ def test_the_terms_stop_at_each_slots_first_episode_end():
     assert n >= 2 and r["episode_length_mean"] < 100.0  # episodes did end early, some on the goal
     assert r["metrics_final_mean"]["success"] == r["success_rate"]
     assert abs(r["metrics_step_mean"]["success"] * r["episode_length_mean"] * r["episodes"] - n) < 1e-3
+    # Every policy of a task is a branch of one program: another policy runs the one compiled here.
+    back = task_floors.score("goal_task", "reverse", 8, jax.random.PRNGKey(1))
+    assert back["episodes"] == 8 and task_floors._program("goal_task", (), 8)._cache_size() == 1
 
 
 def test_unknown_policy_is_refused():
