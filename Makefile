@@ -32,10 +32,12 @@ TEST_WORKERS ?= 2
 
 .PHONY: venv test lint train eval sweep reproduce bench-sweep bench-learner bench-loop bench-profile render bench-envs agreement fidelity clean
 
+# uv installs the same pins as pip, bytecode compiled as pip does, in a third of the time (14 s against 46 s on 2
+# cores); pip is the fallback where uv cannot be had.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev]'
+	{ $(BIN)/pip install -q uv==0.13.15 && $(BIN)/uv pip install -q --compile-bytecode --python $(BIN)/python -e '.[dev]'; } \
+	  || { $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -e '.[dev]'; }
 	rm -f $(VENV)/.installed-*; touch $(STAMP)
 
 venv: $(STAMP)

@@ -29,6 +29,37 @@ def idle_rollout(name: str):
     return rollout(name, jax.random.PRNGKey(5), scripted=False)
 
 
+# The diff-drive tasks' arcs into the side walls at full speed (test_robot_stays_out_of_the_walls), in the stress
+# rollout's first slots: from the poses its key draws there, most of them reach a wall.
+WALL_ARCS = np.array([[1.0, 0.95], [0.95, 1.0], [1.0, 0.9], [0.9, 1.0], [-1.0, -0.95], [-0.95, -1.0]], np.float32)
+ARC_SLOTS = slice(0, len(WALL_ARCS))
+STRESS_SEED = 11
+
+
+def stress_actions(env) -> np.ndarray:
+    """Uniform random actions, except: slots 10-13 hold huge and non-finite actions at intervals, slot 14 bang-bang
+    at full scale, and on the diff-drive tasks slots 0-5 the wall arcs."""
+    t = steps_for(env)
+    key = jax.random.PRNGKey(STRESS_SEED)
+    acts = np.array(jax.random.uniform(key, (t, N_ENVS, env.action_size), minval=-1, maxval=1))
+    acts[::7, 10] = 1e9
+    acts[::5, 11] = -1e9
+    acts[::3, 12, 0] = np.nan
+    acts[1::3, 13, -1] = np.inf
+    acts[:, 14] = np.where(np.arange(t)[:, None] % 2, 1.0, -1.0)
+    if env.action_size == WALL_ARCS.shape[1]:
+        acts[:, ARC_SLOTS] = WALL_ARCS
+    return acts
+
+
+@functools.cache
+def stress_rollout(name: str):
+    """(actions, rollout) of stress_actions, run once per task for the tests that read it (shapes and determinism,
+    extreme actions, the walls)."""
+    acts = stress_actions(envs_mjx.make(name))
+    return acts, rollout(name, jax.random.PRNGKey(STRESS_SEED), jnp.asarray(acts))
+
+
 def episode_success(traj) -> np.ndarray:
     """Success of each finished episode: metrics['success'] on the step that ended it."""
     done = np.asarray(traj["done"]) > 0
@@ -64,15 +95,13 @@ def test_bad_names_and_overrides_are_refused():
 @pytest.mark.parametrize("name", list(SIZES))
 def test_shapes_dtypes_and_determinism(name):
     env = envs_mjx.make(name)
-    key = jax.random.PRNGKey(3)
-    acts = jax.random.uniform(key, (steps_for(env), N_ENVS, env.action_size), minval=-1, maxval=1)
-    s0, s1, traj = rollout(name, key, acts)
+    acts, (s0, _, traj) = stress_rollout(name)
     obs_dim, _ = SIZES[name]
     assert s0.obs.shape == (N_ENVS, obs_dim) and s0.obs.dtype == jnp.float32
     assert traj["obs"].shape == (steps_for(env), N_ENVS, obs_dim) and traj["obs"].dtype == jnp.float32
     assert traj["reward"].dtype == jnp.float32 and traj["done"].dtype == jnp.float32
     # Same key, same actions: the same trajectory, bit for bit.
-    _, _, again = rollout(name, key, acts)
+    _, _, again = rollout(name, jax.random.PRNGKey(STRESS_SEED), jnp.asarray(acts))
     np.testing.assert_array_equal(np.asarray(traj["obs"]), np.asarray(again["obs"]))
     # Another key: other initial states.
     s0b = idle_rollout(name)[0]
@@ -163,16 +192,7 @@ def test_scripted_controller_succeeds_and_zero_actions_do_not(name):
 
 @pytest.mark.parametrize("name", list(SIZES))
 def test_extreme_and_nonfinite_actions_never_reach_the_physics(name):
-    env = envs_mjx.make(name)
-    t = steps_for(env)
-    key = jax.random.PRNGKey(7)
-    acts = np.array(jax.random.uniform(key, (t, N_ENVS, env.action_size), minval=-1, maxval=1))
-    acts[::7, 0] = 1e9
-    acts[::5, 1] = -1e9
-    acts[::3, 2, 0] = np.nan
-    acts[1::3, 3, -1] = np.inf
-    acts[:, 4] = np.where(np.arange(t)[:, None] % 2, 1.0, -1.0)  # bang-bang at full scale
-    _, final, traj = rollout(name, key, jnp.asarray(acts))
+    acts, (_, _, traj) = stress_rollout(name)
     for k in ("obs", "reward", "final_obs", "qpos"):
         assert np.all(np.isfinite(np.asarray(traj[k]))), k
     bad = ~np.all(np.isfinite(acts), axis=-1)
@@ -245,7 +265,7 @@ def test_fast_model_agrees_with_original_settings_in_c_mujoco(name):
 
 
 def test_robot_stays_out_of_the_walls():
-    """KickBall's shared rollout with slots that hold arcs into the side walls at full speed (the same robot,
+    """KickBall's stress rollout, whose slots 0-5 hold arcs into the side walls at full speed (the same robot,
     walls and contact pairs as GoalTask's; experiments/bench/wall_check.py drives both from eight poses): no
     chassis corner gets 0.15 m past a wall. The bound tells the shipped 12.5 ms physics step from the 25 ms one,
     whose walls were soft against the implicitly integrated servos: 0.19-0.41 m on these slots, and
@@ -253,12 +273,8 @@ def test_robot_stays_out_of_the_walls():
     deepest, so a slightly turned chassis met the wall at one edge)."""
     from experiments.bench.wall_check import corner_penetration
 
-    env = envs_mjx.make("kick_ball")
-    arcs = np.array([[1.0, 0.95], [0.95, 1.0], [1.0, 0.9], [0.9, 1.0], [-1.0, -0.95], [-0.95, -1.0]], np.float32)
-    acts = np.zeros((steps_for(env), N_ENVS, 2), np.float32)
-    acts[:, : len(arcs)] = arcs
-    _, _, traj = rollout("kick_ball", jax.random.PRNGKey(11), jnp.asarray(acts))
-    depth = corner_penetration(np.asarray(traj["qpos"])[:, : len(arcs), :3]).max(axis=0)
+    _, (_, _, traj) = stress_rollout("kick_ball")
+    depth = corner_penetration(np.asarray(traj["qpos"])[:, ARC_SLOTS, :3]).max(axis=0)
     assert np.sum(depth > 0) >= 4, f"fewer than 4 of the arcs reached a wall: {depth}"
     assert depth.max() < 0.15, depth
 

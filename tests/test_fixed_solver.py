@@ -14,18 +14,12 @@ from hidio_jax import config as config_lib
 from hidio_jax.experiment import build
 
 
-def batch_rollout(env, steps: int = 12, n: int = 4):
+def reset_then_step(env):
+    """One env's reset and one step from it: what a batched rollout repeats (vmap keeps a while loop a while loop,
+    with a batched predicate), traced in a third of a batched scan's time."""
     def run(key):
-        k_reset, k_act = jax.random.split(key)
-        state = jax.vmap(env.reset)(jax.random.split(k_reset, n))
-        actions = jax.random.uniform(k_act, (steps, n, env.action_size), minval=-1.0, maxval=1.0)
-        step = jax.vmap(env.step)
-
-        def body(s, a):
-            s = step(s, a)
-            return s, s.pipeline_state.qpos
-
-        return jax.lax.scan(body, state, actions)[1]
+        state = env.reset(key)
+        return env.step(state, jax.random.uniform(key, (env.action_size,), minval=-1.0, maxval=1.0)).pipeline_state
 
     return run
 
@@ -33,11 +27,11 @@ def batch_rollout(env, steps: int = 12, n: int = 4):
 @pytest.mark.parametrize("name", ["reacher", "pusher", "goal_task", "kick_ball"])
 def test_no_while_loop_is_left_in_reset_or_step(name):
     key = jax.random.PRNGKey(0)
-    fixed = jax.make_jaxpr(batch_rollout(envs_mjx.make(name, fixed_solver_loop=True)))(key)
+    fixed = jax.make_jaxpr(reset_then_step(envs_mjx.make(name, fixed_solver_loop=True)))(key)
     assert count_primitives(fixed, "while") == 0
-    assert count_primitives(fixed, "scan") > 0
+    assert count_primitives(fixed, "scan") > 0  # the solver's loop, as a scan
     # The count sees mjx's own loop where it is left in: the check can fail.
-    own = jax.make_jaxpr(batch_rollout(envs_mjx.make(name, fixed_solver_loop=False)))(key)
+    own = jax.make_jaxpr(reset_then_step(envs_mjx.make(name, fixed_solver_loop=False)))(key)
     # The substep's solve (a reset computes positions only); Reacher's RK4 solves again in its stages' scan.
     assert count_primitives(own, "while") == (2 if name == "reacher" else 1)
 
