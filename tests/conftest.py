@@ -23,6 +23,8 @@ _CACHE = os.environ["JAX_COMPILATION_CACHE_DIR"]
 FAST_COMPILE = "--xla_backend_optimization_level=0"
 # Set in the workers of `pytest -n N` (pytest-xdist; `make test` runs two).
 _XDIST_WORKER = os.environ.get("PYTEST_XDIST_WORKER")
+# The long runs too (the `slow` marker; the background checks' long parts).
+RUN_SLOW = os.environ.get("RUN_SLOW") == "1"
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -47,7 +49,7 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "gpu" in item.keywords and not _has_gpu():
             item.add_marker(skip_gpu)
-        if "slow" in item.keywords and os.environ.get("RUN_SLOW") != "1":
+        if "slow" in item.keywords and not RUN_SLOW:
             item.add_marker(skip_slow)
     if _XDIST_WORKER:
         # `make test` hands whole modules to its workers in this order (--dist loadfile --no-loadscope-reorder):
@@ -72,8 +74,9 @@ def _module_rank(nodeid: str) -> int:
 # (tests/multihost_check.py, about 2), both on the cheap point_mass task. Mostly single-threaded compiles, they
 # start as soon as collection ends and run beside the rest of the suite (under pytest-xdist, when their module's
 # first test asks: a worker's own core); the tests of the module named for each take its JSON line through a
-# `findings` fixture (`background_findings`), and the checks start only where such a test was collected.
-# Each takes the suite's XLA flags (MJX's CPU flag), FAST_COMPILE and its own.
+# `findings` fixture (`background_findings`), and the checks start only where such a test was collected and is not
+# skipped. Each takes the suite's XLA flags (MJX's CPU flag), FAST_COMPILE and its own, and `--slow` with RUN_SLOW
+# (the multi-device check's long runs).
 BACKGROUND = {
     "tests/test_multidevice.py": ("tests.multidevice_check",
                                   f"{FAST_COMPILE} --xla_force_host_platform_device_count=4"),
@@ -87,7 +90,7 @@ def start_background(module: str, extra_xla_flags: str) -> tuple[subprocess.Pope
     out = tempfile.mkdtemp(prefix="hidio_bg_")
     flags = f"{os.environ.get('XLA_FLAGS', '')} {extra_xla_flags}".strip()
     with open(os.path.join(out, "stdout"), "w") as so, open(os.path.join(out, "stderr"), "w") as se:
-        proc = subprocess.Popen([sys.executable, "-m", module, out],
+        proc = subprocess.Popen([sys.executable, "-m", module, out, *(["--slow"] if RUN_SLOW else [])],
                                 cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 env={**os.environ, "XLA_FLAGS": flags}, stdout=so, stderr=se)
     return proc, out
@@ -104,7 +107,7 @@ def pytest_collection_finish(session):
         return
     for path, (module, flags) in BACKGROUND.items():
         if any(item.nodeid.startswith(path) and "findings" in getattr(item, "fixturenames", ())
-               for item in session.items):
+               and not item.get_closest_marker("skip") for item in session.items):
             _started(session.config)[path] = start_background(module, flags)
 
 

@@ -2,7 +2,7 @@
 backend starts, so it cannot be set inside the test session). Prints one JSON line of findings.
 
     XLA_FLAGS="--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false" \\
-        python -m tests.multidevice_check <tmp dir>
+        python -m tests.multidevice_check <tmp dir> [--slow]
 """
 
 import dataclasses
@@ -140,6 +140,7 @@ def spread_check(out: str) -> dict:
 
 
 if __name__ == "__main__":
-    findings = {"learner": learner_split_check(), "replicas": replicas_check(), "training": training_check(sys.argv[1]),
-                "spread": spread_check(sys.argv[1])}
+    findings = {"learner": learner_split_check(), "replicas": replicas_check()}
+    if "--slow" in sys.argv[2:]:  # the long runs (RUN_SLOW=1): 1.5 of the check's 2 CPU-minutes
+        findings.update(training=training_check(sys.argv[1]), spread=spread_check(sys.argv[1]))
     print(json.dumps(findings, default=lambda x: float(np.asarray(x))))

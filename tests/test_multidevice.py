@@ -39,12 +39,14 @@ def test_a_chunk_on_the_mesh_compiles_once(findings):
     assert findings["replicas"]["chunk_programs"] == 1
 
 
+@pytest.mark.slow
 def test_four_device_hidio_run_resumes_bit_for_bit(findings):
     f = findings["training"]
     assert f["devices"] == 4 and f["steps"] == [128, 256, 384] and f["trained"]
     assert f["same_metrics"]
 
 
+@pytest.mark.slow
 def test_runs_spread_over_four_devices_train_as_on_one(findings):
     """A batched group spread one run per device (cut and resumed from its sharded checkpoint) against the same
     group on one device: every logged metric and eval within 1e-5 relative (vmapping 1 run instead of 4 only
@@ -54,6 +56,7 @@ def test_runs_spread_over_four_devices_train_as_on_one(findings):
     assert f["max_rel_diff"] < 1e-5
 
 
+@pytest.mark.slow
 def test_a_group_saved_from_four_devices_evaluates_on_one(findings, request):
     """What `make eval` does with a GPU's checkpoint on a CPU: a run of the spread group, whose checkpoint holds
     its arrays' placement on 4 devices, restored where those devices are not (this process has one). Its policy is

@@ -9,6 +9,9 @@ import pytest
 
 from tests.conftest import background_findings
 
+# Eight processes of `python -m hidio_jax.train` and its kin: about 2.2 CPU-minutes, a long run.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def findings(request):
