@@ -70,13 +70,13 @@ def _module_rank(nodeid: str) -> int:
 
 
 # Checks that need processes of their own, since XLA fixes the device count when it starts: the 4-host-device
-# checks (tests/multidevice_check.py, about 3.5 minutes alone on 2 cores) and the two-process jax.distributed run
-# (tests/multihost_check.py, about 2), both on the cheap point_mass task. Mostly single-threaded compiles, they
-# start as soon as collection ends and run beside the rest of the suite (under pytest-xdist, when their module's
-# first test asks: a worker's own core); the tests of the module named for each take its JSON line through a
-# `findings` fixture (`background_findings`), and the checks start only where such a test was collected and is not
-# skipped. Each takes the suite's XLA flags (MJX's CPU flag), FAST_COMPILE and its own, and `--slow` with RUN_SLOW
-# (the multi-device check's long runs).
+# checks (tests/multidevice_check.py, under 35 CPU-s; 240 with its long runs) and the two-process jax.distributed
+# run (tests/multihost_check.py, 133 CPU-s, a long run), both on the cheap point_mass task. Mostly single-threaded
+# compiles, they start as soon as collection ends and run beside the rest of the suite (under pytest-xdist, when
+# their module's first test asks: a worker's own core); the tests of the module named for each take its JSON line
+# through a `findings` fixture (`background_findings`), and the checks start only where such a test was collected
+# and is not skipped. Each takes the suite's XLA flags (MJX's CPU flag), FAST_COMPILE and its own, and `--slow`
+# with RUN_SLOW (the multi-device check's long runs).
 BACKGROUND = {
     "tests/test_multidevice.py": ("tests.multidevice_check",
                                   f"{FAST_COMPILE} --xla_force_host_platform_device_count=4"),

@@ -3,7 +3,8 @@ when XLA starts): the same global batch gives the same update on 1 and on 4 devi
 rounding of the averaged gradient), the devices hold the same params and different envs after training, and a
 4-device HIDIO run cut and resumed from its checkpoint gives the metrics of the unbroken run, bit for bit, and a
 batched group of runs spread one per device trains as it does on one device, and its checkpoint, saved from 4
-devices, evaluates in this process of one. Also: bad device settings are refused before anything runs."""
+devices, evaluates in this process of one (those three with RUN_SLOW=1: long runs). Also: bad device settings
+are refused before anything runs."""
 
 import os
 
