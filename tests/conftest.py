@@ -57,11 +57,14 @@ def pytest_collection_modifyitems(config, items):
         items.sort(key=lambda item: _module_rank(item.nodeid))
 
 
-# The modules that take longest on 2 cores (pytest --durations; in-process compiles and the subprocesses they
-# wait on), longest first; the rest follow in collection order.
-LONGEST_FIRST = ("test_checkpoint", "test_envs", "test_multidevice", "test_reproduce", "test_sweep",
-                 "test_fixed_solver", "test_multihost", "test_hidio_learning", "test_brax_compat", "test_hidio",
-                 "test_sac_learning", "test_hiro", "test_rewards")
+# The modules that take longest on 2 cores (a worker's time in each, in-process compiles and the subprocesses they
+# wait on), longest first, so that the two workers end together; the rest follow in collection order. The
+# background checks' modules come late: their processes, started at collection, are done by then.
+LONGEST_FIRST = ("test_envs", "test_hidio_learning", "test_hidio", "test_checkpoint", "test_fidelity_arms",
+                 "test_sweep", "test_hiro", "test_task_floors", "test_last_chunk", "test_reproduce",
+                 "test_fixed_solver", "test_hippo", "test_sac_learning", "test_fidelity_pioneer", "test_rewards",
+                 "test_multidevice", "test_multihost", "test_bench", "test_normalizer", "test_kick_ball_shaping",
+                 "test_train_cli")
 
 
 def _module_rank(nodeid: str) -> int:
