@@ -73,7 +73,7 @@ def _module_rank(nodeid: str) -> int:
 
 
 # Checks that need processes of their own, since XLA fixes the device count when it starts: the 4-host-device
-# checks (tests/multidevice_check.py, under 35 CPU-s; 240 with its long runs) and the two-process jax.distributed
+# checks (tests/multidevice_check.py, under 35 CPU-s; 140 with its long runs) and the two-process jax.distributed
 # run (tests/multihost_check.py, 133 CPU-s, a long run), both on the cheap point_mass task. Mostly single-threaded
 # compiles, they start as soon as collection ends and run beside the rest of the suite (under pytest-xdist, when
 # their module's first test asks: a worker's own core); the tests of the module named for each take its JSON line

@@ -141,6 +141,6 @@ def spread_check(out: str) -> dict:
 
 if __name__ == "__main__":
     findings = {"learner": learner_split_check(), "replicas": replicas_check()}
-    if "--slow" in sys.argv[2:]:  # the long runs (RUN_SLOW=1): 1.5 of the check's 2 CPU-minutes
+    if "--slow" in sys.argv[2:]:  # the long runs (RUN_SLOW=1): about 100 of the check's 140 CPU-s
         findings.update(training=training_check(sys.argv[1]), spread=spread_check(sys.argv[1]))
     print(json.dumps(findings, default=lambda x: float(np.asarray(x))))

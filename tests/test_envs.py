@@ -52,12 +52,14 @@ def stress_actions(env) -> np.ndarray:
     return acts
 
 
-@functools.cache
-def stress_rollout(name: str):
-    """(actions, rollout) of stress_actions, run once per task for the tests that read it (shapes and determinism,
-    extreme actions, the walls)."""
+def run_stress(name: str):
+    """(actions, rollout) of stress_actions."""
     acts = stress_actions(envs_mjx.make(name))
     return acts, rollout(name, jax.random.PRNGKey(STRESS_SEED), jnp.asarray(acts))
+
+
+# run once per task for the tests that read it (shapes and determinism, extreme actions, the walls)
+stress_rollout = functools.cache(run_stress)
 
 
 def episode_success(traj) -> np.ndarray:
@@ -95,13 +97,13 @@ def test_bad_names_and_overrides_are_refused():
 @pytest.mark.parametrize("name", list(SIZES))
 def test_shapes_dtypes_and_determinism(name):
     env = envs_mjx.make(name)
-    acts, (s0, _, traj) = stress_rollout(name)
+    _, (s0, _, traj) = stress_rollout(name)
     obs_dim, _ = SIZES[name]
     assert s0.obs.shape == (N_ENVS, obs_dim) and s0.obs.dtype == jnp.float32
     assert traj["obs"].shape == (steps_for(env), N_ENVS, obs_dim) and traj["obs"].dtype == jnp.float32
     assert traj["reward"].dtype == jnp.float32 and traj["done"].dtype == jnp.float32
     # Same key, same actions: the same trajectory, bit for bit.
-    _, _, again = rollout(name, jax.random.PRNGKey(STRESS_SEED), jnp.asarray(acts))
+    _, (_, _, again) = run_stress(name)
     np.testing.assert_array_equal(np.asarray(traj["obs"]), np.asarray(again["obs"]))
     # Another key: other initial states.
     s0b = idle_rollout(name)[0]
